@@ -1,0 +1,1 @@
+"""What the mechanics *says*, independent of MuJoCo: kinematics, Jacobians, tau_eq, singularities, drift logs."""

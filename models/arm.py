@@ -1,0 +1,200 @@
+"""The internal description of an arm: a kinematic tree of rigid bodies, SI units.
+
+This is the contract between the layers. `models` produces it (from a CAD
+parameter file, a Simscape export or an MJCF file), `analysis` computes statics
+from it without MuJoCo, `sim` builds and checks MuJoCo models against it.
+
+Conventions (the same as MuJoCo's, so that an MJCF file maps one to one):
+
+* Every body has a frame. ``pos`` and ``quat`` place it in its parent's frame at
+  the zero pose (q = 0); ``parent == -1`` is the world (ground) frame.
+* A body's joints are applied in order, each about (revolute) or along
+  (prismatic) its ``axis`` (unit vector, body frame) through its ``anchor``
+  (point, body frame). A body with no joint is welded to its parent.
+* Mass properties are the combined ones of every CAD part welded into the body:
+  ``com`` in the body frame (m), ``inertia`` about the centre of mass along the
+  body axes (kg m^2, a symmetric 3 x 3 matrix given as three rows).
+* Quaternions are (w, x, y, z), as in MuJoCo.
+* Joint coordinates: rad (revolute), m (prismatic).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+Mat3 = tuple[Vec3, Vec3, Vec3]
+
+REVOLUTE = "revolute"
+PRISMATIC = "prismatic"
+JOINT_KINDS = (REVOLUTE, PRISMATIC)
+
+
+@dataclass(frozen=True)
+class Joint:
+    """A one-degree-of-freedom joint between a body and its parent.
+
+    ``axis`` is a unit vector in the child body frame; ``anchor`` a point on the
+    axis in the child body frame (m). ``range`` is (lower, upper) in rad or m, or
+    None when unlimited. The passive terms (MJCF input may carry them; CAD files
+    have none) are reported and switched off by the equilibrium check.
+    """
+
+    name: str
+    kind: str
+    axis: Vec3
+    anchor: Vec3 = (0.0, 0.0, 0.0)
+    range: tuple[float, float] | None = None
+    damping: float = 0.0
+    stiffness: float = 0.0
+    frictionloss: float = 0.0
+    armature: float = 0.0
+
+    @property
+    def unit(self) -> str:
+        """The unit of this joint's coordinate: 'rad' or 'm'."""
+        return "rad" if self.kind == REVOLUTE else "m"
+
+    @property
+    def effort_unit(self) -> str:
+        """The unit of this joint's generalised force: 'N*m' or 'N'."""
+        return "N*m" if self.kind == REVOLUTE else "N"
+
+
+@dataclass(frozen=True)
+class PartFrame:
+    """A CAD part merged into a body: its frame in the body frame."""
+
+    name: str
+    pos: Vec3 = (0.0, 0.0, 0.0)
+    quat: Quat = (1.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """A simple visual shape in the body frame (never collides).
+
+    ``shape`` is 'capsule', 'box', 'cylinder' or 'sphere'. For a capsule or
+    cylinder ``fromto`` gives the two end points (m) and ``size`` = (radius,);
+    for a box ``size`` = half sizes (m) centred at ``pos``; for a sphere
+    ``size`` = (radius,) at ``pos``.
+    """
+
+    shape: str
+    size: tuple[float, ...]
+    pos: Vec3 = (0.0, 0.0, 0.0)
+    quat: Quat = (1.0, 0.0, 0.0, 0.0)
+    fromto: tuple[float, float, float, float, float, float] | None = None
+    rgba: tuple[float, float, float, float] = (0.6, 0.6, 0.65, 1.0)
+
+
+@dataclass(frozen=True)
+class Body:
+    """One rigid moving (or fixed) assembly of the arm, see the module docstring."""
+
+    name: str
+    parent: int
+    pos: Vec3
+    quat: Quat
+    mass: float
+    com: Vec3
+    inertia: Mat3
+    joints: tuple[Joint, ...] = ()
+    parts: tuple[PartFrame, ...] = ()
+    geoms: tuple[Geometry, ...] = ()
+    gravcomp: float = 0.0
+
+
+@dataclass(frozen=True)
+class Motor:
+    """A motor driving one joint.
+
+    ``gear`` maps motor effort to joint effort (joint torque = gear * motor
+    torque). ``rating`` is the motor's continuous torque (N m, revolute) or
+    force (N, prismatic) at the motor side, or None when unrated; the MJCF
+    actuator gets ``ctrlrange = [-rating, rating]``.
+    """
+
+    name: str
+    joint: str
+    gear: float = 1.0
+    rating: float | None = None
+
+
+@dataclass(frozen=True)
+class ArmModel:
+    """A kinematic tree of rigid bodies with motors and gravity, SI units.
+
+    ``bodies`` are in topological order (every parent before its children).
+    ``gravity`` is the gravitational acceleration in world axes (m/s^2).
+    ``source`` names the file it came from (for messages and logs).
+    """
+
+    name: str
+    bodies: tuple[Body, ...]
+    motors: tuple[Motor, ...] = ()
+    gravity: Vec3 = (0.0, 0.0, -9.81)
+    source: str = ""
+    notes: tuple[str, ...] = field(default=(), compare=False)
+
+    # -- derived, read-only views -------------------------------------------------
+    @property
+    def joints(self) -> tuple[Joint, ...]:
+        """Every joint, in model (MuJoCo qpos) order."""
+        return tuple(j for b in self.bodies for j in b.joints)
+
+    @property
+    def joint_bodies(self) -> tuple[int, ...]:
+        """For every joint (model order), the index of the body it moves."""
+        return tuple(i for i, b in enumerate(self.bodies) for _ in b.joints)
+
+    @property
+    def nq(self) -> int:
+        return len(self.joints)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    @property
+    def total_mass(self) -> float:
+        """Mass of the moving bodies and the fixed ones, kg."""
+        return float(sum(b.mass for b in self.bodies))
+
+    def body_index(self, name: str) -> int:
+        """Index of the body called ``name``; ValueError if there is none."""
+        for i, b in enumerate(self.bodies):
+            if b.name == name:
+                return i
+        raise ValueError(f"unknown body {name!r}; bodies are {[b.name for b in self.bodies]}")
+
+    def locate(self, name: str) -> tuple[int, np.ndarray, np.ndarray]:
+        """Where a named body or CAD part sits: (body index, pos (3,), rot (3 x 3)).
+
+        ``pos`` and ``rot`` place the named frame in its body's frame; for a body
+        name they are the identity. ValueError names the known names otherwise.
+        """
+        from models.transforms import quat_to_mat
+
+        for i, b in enumerate(self.bodies):
+            if b.name == name:
+                return i, np.zeros(3), np.eye(3)
+        for i, b in enumerate(self.bodies):
+            for p in b.parts:
+                if p.name == name:
+                    return i, np.asarray(p.pos, float), quat_to_mat(p.quat)
+        known = [b.name for b in self.bodies] + [p.name for b in self.bodies for p in b.parts]
+        raise ValueError(f"unknown body or part {name!r}; known: {sorted(set(known))}")
+
+    def parent_of_joint(self, index: int) -> int:
+        """Index of the body the joint's body hangs from (-1 = world)."""
+        return self.bodies[self.joint_bodies[index]].parent
+
+    def motor_for(self, joint: str) -> Motor | None:
+        for m in self.motors:
+            if m.joint == joint:
+                return m
+        return None

@@ -1,0 +1,136 @@
+"""Typed reading of TOML tables with errors that name the file, the field and the value.
+
+Shared by the CAD parameter reader and the scenario reader.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+
+from models.errors import InputError, fmt
+
+_MISSING = object()
+
+
+def load_toml(path: str | Path) -> dict:
+    """Parse a TOML file; a missing file or bad syntax is an InputError."""
+    p = Path(path)
+    try:
+        with open(p, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise InputError(str(p), "", "file not found") from None
+    except IsADirectoryError:
+        raise InputError(str(p), "", "is a directory, not a file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(str(p), "", f"not valid TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise InputError(str(p), "", f"not UTF-8 text: {e}") from None
+
+
+class Reader:
+    """Reads fields of one table; every error carries ``file`` and the field path."""
+
+    def __init__(self, file: str, table: dict, path: str = ""):
+        if not isinstance(table, dict):
+            raise InputError(file, path or "(top level)", f"must be a table, got {fmt(table)}")
+        self.file = file
+        self.table = table
+        self.path = path
+
+    def field(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def error(self, key: str, message: str) -> InputError:
+        return InputError(self.file, self.field(key), message)
+
+    def has(self, key: str) -> bool:
+        return key in self.table
+
+    def check_keys(self, allowed) -> None:
+        """Reject keys that are not in ``allowed`` (typos must not pass silently)."""
+        for k in self.table:
+            if k not in allowed:
+                raise self.error(k, f"unknown key; allowed keys here are {sorted(allowed)}")
+
+    def raw(self, key: str, default=_MISSING):
+        if key not in self.table:
+            if default is _MISSING:
+                raise self.error(key, "missing (required)")
+            return default
+        return self.table[key]
+
+    def string(self, key: str, default=_MISSING) -> str:
+        v = self.raw(key, default)
+        if v is default and default is not _MISSING:
+            return v
+        if not isinstance(v, str) or not v.strip():
+            raise self.error(key, f"must be a non-empty string, got {fmt(v)}")
+        return v
+
+    def boolean(self, key: str, default=_MISSING) -> bool:
+        v = self.raw(key, default)
+        if not isinstance(v, bool):
+            raise self.error(key, f"must be true or false, got {fmt(v)}")
+        return v
+
+    def number(self, key: str, default=_MISSING, *, positive=False, nonnegative=False, nonzero=False) -> float:
+        v = self.raw(key, default)
+        if v is None and default is None:
+            return None
+        return check_number(self.file, self.field(key), v, positive=positive, nonnegative=nonnegative, nonzero=nonzero)
+
+    def vector(self, key: str, n: int | None = 3, default=_MISSING, *, nonzero=False) -> tuple[float, ...]:
+        v = self.raw(key, default)
+        if v is None and default is None:
+            return None
+        return check_vector(self.file, self.field(key), v, n, nonzero=nonzero)
+
+    def tables(self, key: str) -> list["Reader"]:
+        """An array of tables ([[key]]); absent means empty."""
+        v = self.table.get(key, [])
+        if isinstance(v, dict):
+            v = [v]
+        if not isinstance(v, list):
+            raise self.error(key, f"must be an array of tables ([[{key}]]), got {fmt(v)}")
+        return [Reader(self.file, t, f"{self.field(key)}[{i}]") for i, t in enumerate(v)]
+
+    def sub(self, key: str, default=_MISSING) -> "Reader | None":
+        v = self.raw(key, default)
+        if v is None and default is None:
+            return None
+        return Reader(self.file, v, self.field(key))
+
+
+def check_number(file: str, field: str, v, *, positive=False, nonnegative=False, nonzero=False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise InputError(file, field, f"must be a number, got {fmt(v)}")
+    x = float(v)
+    if not math.isfinite(x):
+        raise InputError(file, field, f"must be finite, got {fmt(v)}")
+    if positive and x <= 0:
+        raise InputError(file, field, f"must be positive, got {fmt(v)}")
+    if nonnegative and x < 0:
+        raise InputError(file, field, f"must not be negative, got {fmt(v)}")
+    if nonzero and x == 0:
+        raise InputError(file, field, f"must be nonzero, got {fmt(v)}")
+    return x
+
+
+def check_vector(file: str, field: str, v, n: int | None, *, nonzero=False) -> tuple[float, ...]:
+    if not isinstance(v, list):
+        raise InputError(file, field, f"must be an array of {n or 'some'} numbers, got {fmt(v)}")
+    if n is not None and len(v) != n:
+        raise InputError(file, field, f"must have {n} values, got {len(v)}: {fmt(v)}")
+    out = []
+    for i, x in enumerate(v):
+        if isinstance(x, bool) or not isinstance(x, (int, float)):
+            raise InputError(file, f"{field}[{i}]", f"must be a number, got {fmt(x)}")
+        if not math.isfinite(float(x)):
+            raise InputError(file, f"{field}[{i}]", f"must be finite, got {fmt(x)}")
+        out.append(float(x))
+    if nonzero and not any(out):
+        raise InputError(file, field, f"must not be the zero vector, got {fmt(v)}")
+    return tuple(out)

@@ -1,0 +1,1 @@
+"""What MuJoCo *does*: headless runs, wrenches, drift verdicts, MCAP writing, the CLI."""
