@@ -1,0 +1,418 @@
+"""The equilibrium check: hold the arm with constant actuator input and watch it not move.
+
+For every case: the analytic ``tau_eq`` (both methods, `analysis.statics`) is
+cross-checked with MuJoCo's inverse dynamics, applied as constant control
+(through each actuator's gear and gain), the loads go into ``xfrc_applied`` at
+the bodies' centres of mass, and MuJoCo integrates headless. Many cases run in
+one `mujoco.rollout` call on every core; ``simulate_steps`` is the plain
+``mj_step`` loop it must agree with.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from analysis.statics import tau_eq_jacobian, tau_eq_recursive
+from analysis.wrench import Load, resolve_load
+from models.arm import ArmModel
+from models.scenario import CaseSpec, Scenario
+from sim.model import CheckModel, prepare
+from sim.verdict import Response, Stability, Verdict, judge, linear_response
+from sim.wrenches import generalized_load, xfrc_applied
+
+CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
+STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+MUJOCO_AGREEMENT = 1e-9  # relative: analytic vs MuJoCo inverse dynamics
+
+
+@dataclass(frozen=True, eq=False)
+class Run:
+    """One simulated trajectory under constant joint efforts ``tau``.
+
+    Arrays: ``time`` (nt,) s with nt = nstep + 1 (the initial state first);
+    ``q``, ``qdot``, ``effort``, ``drift`` (nt x nq) in rad|m, rad/s|m/s,
+    N m|N (actuator effort at the joint), rad|m.
+    """
+
+    label: str
+    tau: tuple[float, ...]
+    ctrl: tuple[float, ...]
+    time: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    effort: np.ndarray
+    drift: np.ndarray
+    verdict: Verdict
+    saturated: tuple[str, ...] = ()
+
+    @property
+    def passed(self) -> bool:
+        return self.verdict.passed
+
+
+@dataclass(frozen=True, eq=False)
+class CaseResult:
+    """Everything known about one case; ``to_json`` gives the CLI's SI record."""
+
+    case: CaseSpec
+    arm: ArmModel
+    loads: tuple[Load, ...]
+    tau_eq: tuple[float, ...]
+    tau_recursive: tuple[float, ...]
+    tau_mujoco: tuple[float, ...]
+    mujoco_difference: float  # max |tau_eq - tau_mujoco| / torque scale
+    tau_scale: tuple[float, ...]
+    M: np.ndarray  # (nq x nq) joint-space inertia at q0 (MuJoCo)
+    K: np.ndarray  # (nq x nq) d tau_eq / dq at q0 (analytic, central differences)
+    stability: Stability
+    analytic: Run | None
+    claimed: Run | None
+    notes: tuple[str, ...] = ()
+    log: str | None = None
+    reactions: np.ndarray | None = None  # (nq x 6): [force N; moment N m about the joint anchor], world axes
+
+    @property
+    def passed(self) -> bool:
+        return self.analytic is not None and self.analytic.passed
+
+    def with_log(self, log: str) -> "CaseResult":
+        return dataclasses.replace(self, log=log)
+
+    @property
+    def joints(self) -> tuple[str, ...]:
+        return self.arm.joint_names
+
+    def to_json(self, *, simulation: bool = True) -> dict:
+        d = {
+            "name": self.case.name,
+            "model": str(self.case.model_path),
+            "joints": list(self.joints),
+            "joint_types": [j.kind for j in self.arm.joints],
+            "q": list(self.case.q),
+            "gravity": self.case.gravity,
+            "loads": [
+                {"body": self.arm.bodies[ld.body].name, "point": list(ld.point), "force": list(ld.force),
+                 "moment": list(ld.moment)} for ld in self.loads
+            ],
+            "tau_eq": list(self.tau_eq),
+            "tau_recursive": list(self.tau_recursive),
+            "tau_mujoco": list(self.tau_mujoco),
+            "mujoco_difference": self.mujoco_difference,
+            "stability": {"kind": self.stability.kind, "growth_rate": self.stability.growth_rate},
+            "notes": list(self.notes),
+        }
+        if not simulation or self.analytic is None:
+            return d
+        v = self.analytic.verdict
+        d.update({
+            "max_drift": v.max_drift,
+            "max_drift_full_run": _finite(v.max_drift_full),
+            "final_drift": list(v.final_drift),
+            "tolerance": self.case.tolerance,
+            "duration": self.case.duration,
+            "timestep": self.case.timestep,
+            "horizon": v.horizon,
+            "horizon_method": v.method,
+            "resolution": [_finite(x) for x in v.resolution],
+            "implied_torque_error": [_finite(x) for x in v.implied_error],
+            "passed": self.passed,
+            "reasons": list(v.reasons),
+            "log": self.log,
+            "claimed": None,
+        })
+        if self.claimed is not None:
+            c = self.claimed.verdict
+            d["claimed"] = {
+                "tau": list(self.claimed.tau),
+                "error": [a - b for a, b in zip(self.claimed.tau, self.tau_eq)],
+                "max_drift": _finite(c.max_drift),
+                "passed": c.passed,
+                "reasons": list(c.reasons),
+            }
+        return d
+
+
+def _finite(x: float):
+    """JSON has no NaN or Infinity: None stands for 'not finite'."""
+    return float(x) if np.isfinite(x) else None
+
+
+@dataclass
+class _Prepared:
+    case: CaseSpec
+    arm: ArmModel
+    cm: CheckModel
+    model: mujoco.MjModel
+    loads: tuple[Load, ...]
+    tau_eq: np.ndarray
+    tau_rec: np.ndarray
+    reactions: np.ndarray | None
+    tau_mujoco: np.ndarray
+    tau_scale: np.ndarray
+    M: np.ndarray
+    K: np.ndarray
+    xfrc: np.ndarray
+    notes: list[str] = field(default_factory=list)
+
+
+def resolve_loads(arm: ArmModel, case: CaseSpec) -> tuple[Load, ...]:
+    return tuple(resolve_load(arm, body_or_part=s.body, point=s.point, force=s.force, moment=s.moment)
+                 for s in case.loads)
+
+
+def torque_scale(arm: ArmModel, q: np.ndarray, loads: tuple[Load, ...], *, gravity: bool) -> np.ndarray:
+    """Per joint, the sum of the magnitudes of every contribution to tau_eq (N m or N).
+
+    The round-off of an independently computed torque is a few eps of this, not
+    of the (possibly cancelling) total.
+    """
+    scale = np.zeros(arm.nq)
+    g = np.asarray(arm.gravity)
+    if gravity:
+        for i, b in enumerate(arm.bodies):
+            if b.mass > 0:
+                scale += np.abs(tau_eq_jacobian(arm, q, (Load(i, b.com, b.mass * g),), gravity=False))
+    for ld in loads:
+        scale += np.abs(tau_eq_jacobian(arm, q, (ld,), gravity=False))
+    return scale
+
+
+def stiffness(arm: ArmModel, q: np.ndarray, loads: tuple[Load, ...], *, gravity: bool) -> np.ndarray:
+    """K = d tau_eq / dq (nq x nq) by central differences of the analytic torques (batched)."""
+    n = arm.nq
+    h = 1e-6
+    Q = np.concatenate([q + h * np.eye(n), q - h * np.eye(n)])
+    T = np.asarray(tau_eq_jacobian(arm, Q, loads, gravity=gravity))
+    return ((T[:n] - T[n:]) / (2 * h)).T
+
+
+def _model_for(cm: CheckModel, gravity: bool) -> mujoco.MjModel:
+    if gravity:
+        return cm.model
+    m = copy.copy(cm.model)
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_GRAVITY)
+    return m
+
+
+def prepare_case(case: CaseSpec, arm: ArmModel, cm: CheckModel) -> _Prepared:
+    """Analytic torques, MuJoCo's inverse dynamics, inertia, stiffness and xfrc for one case."""
+    q = np.asarray(case.q, float)
+    loads = resolve_loads(arm, case)
+    tau = np.asarray(tau_eq_jacobian(arm, q, loads, gravity=case.gravity), float)
+    rec = tau_eq_recursive(arm, q, loads, gravity=case.gravity)
+    model = _model_for(cm, case.gravity)
+    data = mujoco.MjData(model)
+    data.qpos[:] = q
+    data.qvel[:] = 0
+    data.qacc[:] = 0
+    mujoco.mj_inverse(model, data)
+    tau_mj = data.qfrc_inverse.copy() - generalized_load(model, data, loads)
+    M = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, M)
+    xfrc = xfrc_applied(model, data, loads)
+    scale = torque_scale(arm, q, loads, gravity=case.gravity)
+    K = stiffness(arm, q, loads, gravity=case.gravity)
+    reactions = np.concatenate([np.asarray(rec.reaction_force), np.asarray(rec.reaction_moment)], axis=-1)
+    return _Prepared(case, arm, cm, model, loads, tau, np.asarray(rec.tau, float), reactions, tau_mj, scale, M, K,
+                     xfrc, list(cm.notes))
+
+
+def controls_for(cm: CheckModel, tau: np.ndarray) -> tuple[np.ndarray, list[str]]:
+    """ctrl (nu,) that makes the actuators apply joint efforts ``tau``, and saturation messages."""
+    ctrl = np.zeros(cm.model.nu)
+    saturated = []
+    names = [mujoco.mj_id2name(cm.model, mujoco.mjtObj.mjOBJ_JOINT, i) or f"joint{i}" for i in range(cm.model.njnt)]
+    for j, (a, s) in enumerate(zip(cm.drive, cm.scale)):
+        ctrl[a] = tau[j] / s
+        lim = cm.ctrl_limit[j]
+        if lim is not None and not (lim[0] <= ctrl[a] <= lim[1]):
+            saturated.append(f"saturated: joint {names[j]} needs {tau[j]:.6g} ({ctrl[a]:.6g} at the motor), "
+                             f"motor rating {lim[0]:.6g}..{lim[1]:.6g}")
+        flim = cm.force_limit[j]
+        if flim is not None and not (flim[0] <= ctrl[a] * cm.model.actuator_gainprm[a, 0] <= flim[1]):
+            saturated.append(f"saturated: joint {names[j]} actuator force limit {flim[0]:.6g}..{flim[1]:.6g}")
+    return ctrl, saturated
+
+
+def simulate_steps(model: mujoco.MjModel, q0, ctrl, xfrc, nstep: int) -> np.ndarray:
+    """The plain loop: mj_step ``nstep`` times from rest at q0. Returns states (nstep x nstate), FULLPHYSICS."""
+    data = mujoco.MjData(model)
+    data.qpos[:] = q0
+    data.ctrl[:] = ctrl
+    data.xfrc_applied[:] = xfrc
+    out = np.zeros((nstep, mujoco.mj_stateSize(model, STATE_SPEC)))
+    for k in range(nstep):
+        mujoco.mj_step(model, data)
+        mujoco.mj_getState(model, data, out[k], STATE_SPEC)
+    return out
+
+
+_POOL: dict[int, list] = {}
+
+
+def simulate_batch(models, q0s, ctrls, xfrcs, nstep: int, *, nthread: int | None = None) -> np.ndarray:
+    """Many runs through `mujoco.rollout` on every core. Returns states (nbatch x nstep x nstate).
+
+    ``models``: one MjModel per run (same size signature); q0s (nbatch x nq),
+    ctrls (nbatch x nu), xfrcs (nbatch x nbody x 6). The control vector carries
+    ``xfrc_applied`` too (``mjSTATE_XFRC_APPLIED``), or rollout would drop it.
+    """
+    from mujoco import rollout
+
+    nbatch = len(models)
+    m0 = models[0]
+    nthread = max(1, min(nthread or os.cpu_count() or 1, nbatch))
+    datas = [mujoco.MjData(m0) for _ in range(nthread)]
+    nstate = mujoco.mj_stateSize(m0, STATE_SPEC)
+    init = np.zeros((nbatch, nstate))
+    d = datas[0]
+    for i, (m, q0) in enumerate(zip(models, q0s)):
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = q0
+        mujoco.mj_getState(m, d, init[i], STATE_SPEC)
+    control = np.concatenate([np.asarray(ctrls).reshape(nbatch, -1), np.asarray(xfrcs).reshape(nbatch, -1)],
+                             axis=1)[:, None, :]
+    control = np.repeat(control, nstep, axis=1)
+    state, _ = rollout.rollout(list(models), datas, init, control, control_spec=CONTROL_SPEC, nstep=nstep)
+    return state
+
+
+def _unpack(model: mujoco.MjModel, q0: np.ndarray, states: np.ndarray, timestep: float):
+    """time (nt,), q (nt x nq), qdot (nt x nv) with the initial state prepended."""
+    t_off = mujoco.mj_stateSize(model, int(mujoco.mjtState.mjSTATE_TIME))
+    q_off = mujoco.mj_stateSize(model, int(mujoco.mjtState.mjSTATE_TIME) | int(mujoco.mjtState.mjSTATE_QPOS))
+    nq, nv = model.nq, model.nv
+    nstep = states.shape[0]
+    time = np.arange(nstep + 1) * timestep
+    q = np.vstack([q0[None, :], states[:, t_off:t_off + nq]])
+    qdot = np.vstack([np.zeros((1, nv)), states[:, q_off:q_off + nv]])
+    return time, q, qdot
+
+
+def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: int | None = None
+                 ) -> list[CaseResult]:
+    """Simulate the analytic (and claimed) torques of prepared cases and judge them."""
+    jobs = []  # (item index, label, tau)
+    for i, it in enumerate(items):
+        jobs.append((i, "analytic", it.tau_eq))
+        if it.case.tau_claimed is not None:
+            jobs.append((i, "claimed", np.asarray(it.case.tau_claimed, float)))
+    # group by model signature and step count so that one rollout takes each group
+    groups: dict[tuple, list[int]] = {}
+    ctrls, sats = [], []
+    for k, (i, label, tau) in enumerate(jobs):
+        c, s = controls_for(items[i].cm, tau)
+        ctrls.append(c)
+        sats.append(s)
+        it = items[i]
+        nstep = max(1, int(round(it.case.duration / it.case.timestep)))
+        key = (id(it.cm.model), nstep, it.case.timestep)
+        groups.setdefault(key, []).append(k)
+    states: dict[int, np.ndarray] = {}
+    for (_, nstep, _), ks in groups.items():
+        models = [items[jobs[k][0]].model for k in ks]
+        q0s = [np.asarray(items[jobs[k][0]].case.q) for k in ks]
+        xf = [items[jobs[k][0]].xfrc for k in ks]
+        cs = [ctrls[k] for k in ks]
+        if use_rollout:
+            out = simulate_batch(models, q0s, cs, xf, nstep, nthread=nthread)
+            for k, s in zip(ks, out):
+                states[k] = s
+        else:
+            for k, m, q0, c, x in zip(ks, models, q0s, cs, xf):
+                states[k] = simulate_steps(m, q0, c, x, nstep)
+    runs: dict[tuple[int, str], Run] = {}
+    responses: dict[int, Response] = {}
+    for k, (i, label, tau) in enumerate(jobs):
+        it = items[i]
+        q0 = np.asarray(it.case.q)
+        time, q, qdot = _unpack(it.model, q0, states[k], it.case.timestep)
+        if i not in responses:
+            responses[i] = linear_response(it.M, it.K, time)
+        drift = q - q0[None, :]
+        effort = np.tile(_joint_effort(it, ctrls[k]), (len(time), 1))
+        verdict = judge(time=time, drift=drift, response=responses[i], tolerance=it.case.tolerance,
+                        tau_scale=it.tau_scale, extra_reasons=sats[k])
+        runs[(i, label)] = Run(label, tuple(map(float, tau)), tuple(map(float, ctrls[k])), time, q, qdot, effort,
+                               drift, verdict, tuple(sats[k]))
+    results = []
+    for i, it in enumerate(items):
+        diff = float(np.max(np.abs(it.tau_eq - it.tau_mujoco) / np.maximum(it.tau_scale, 1e-300))) if it.arm.nq else 0.0
+        notes = list(it.notes)
+        if diff > MUJOCO_AGREEMENT and np.max(np.abs(it.tau_eq - it.tau_mujoco)) > 1e-12:
+            notes.append(f"analytic tau_eq differs from MuJoCo's inverse dynamics by {diff:.3g} (relative): "
+                         "the model description and the simulated model disagree")
+        at_limit = [j.name for j, x in zip(it.arm.joints, it.case.q)
+                    if j.range is not None and min(abs(x - j.range[0]), abs(x - j.range[1])) <= 1e-9]
+        if at_limit:
+            notes.append(f"pose at the joint limit of {at_limit}: limits are off for the check, so the limit "
+                         "cannot hold a wrong torque")
+        results.append(CaseResult(
+            case=it.case, arm=it.arm, loads=it.loads, tau_eq=tuple(map(float, it.tau_eq)),
+            tau_recursive=tuple(map(float, it.tau_rec)), tau_mujoco=tuple(map(float, it.tau_mujoco)),
+            mujoco_difference=diff, tau_scale=tuple(map(float, it.tau_scale)), M=it.M, K=it.K,
+            stability=responses[i].stability, analytic=runs[(i, "analytic")], claimed=runs.get((i, "claimed")),
+            notes=tuple(notes), reactions=it.reactions,
+        ))
+    return results
+
+
+def _joint_effort(it: _Prepared, ctrl: np.ndarray) -> np.ndarray:
+    """Actuator effort at each joint (N m or N) for constant control (motors: state independent)."""
+    data = mujoco.MjData(it.model)
+    data.qpos[:] = it.case.q
+    data.ctrl[:] = ctrl
+    mujoco.mj_forward(it.model, data)
+    dof = [it.model.jnt_dofadr[it.model.actuator_trnid[a, 0]] for a in it.cm.drive]
+    return data.qfrc_actuator[dof].copy()
+
+
+def check_scenario(scenario: Scenario, *, use_rollout: bool = True, nthread: int | None = None,
+                   progress=None) -> list[CaseResult]:
+    """Run every case of a scenario. ``progress(n_done, n_total)`` is called while preparing."""
+    cms: dict[tuple, CheckModel] = {}
+    items = []
+    n = len(scenario.cases)
+    for k, case in enumerate(scenario.cases):
+        arm = scenario.arm(case)
+        key = (case.model_path, case.timestep)
+        if key not in cms:
+            cms[key] = prepare(arm, path=case.model_path, timestep=case.timestep)
+        items.append(prepare_case(case, arm, cms[key]))
+        if progress:
+            progress(k + 1, n)
+    return run_prepared(items, use_rollout=use_rollout, nthread=nthread)
+
+
+def analytic_only(scenario: Scenario) -> list[CaseResult]:
+    """The `torques` subcommand: both methods and MuJoCo's inverse dynamics, no simulation."""
+    cms: dict[tuple, CheckModel] = {}
+    out = []
+    for case in scenario.cases:
+        arm = scenario.arm(case)
+        key = (case.model_path, case.timestep)
+        if key not in cms:
+            cms[key] = prepare(arm, path=case.model_path, timestep=case.timestep)
+        it = prepare_case(case, arm, cms[key])
+        resp = linear_response(it.M, it.K, np.zeros(1))
+        diff = float(np.max(np.abs(it.tau_eq - it.tau_mujoco) / np.maximum(it.tau_scale, 1e-300))) if arm.nq else 0.0
+        out.append(CaseResult(
+            case=case, arm=arm, loads=it.loads, tau_eq=tuple(map(float, it.tau_eq)),
+            tau_recursive=tuple(map(float, it.tau_rec)), tau_mujoco=tuple(map(float, it.tau_mujoco)),
+            mujoco_difference=diff, tau_scale=tuple(map(float, it.tau_scale)), M=it.M, K=it.K,
+            stability=resp.stability, analytic=None, claimed=None, notes=tuple(it.notes), reactions=it.reactions,
+        ))
+    return out
+
+
+def default_scenarios() -> list[Path]:
+    """The shipped seed-report scenario(s)."""
+    here = Path(__file__).resolve().parent.parent / "models" / "scenarios"
+    return sorted(here.glob("*.toml"))

@@ -1,0 +1,214 @@
+"""`eqcheck`: the command line, a thin layer over the library.
+
+Exit status: 0 when every analytic case passes (or the command succeeded),
+1 when a check fails, 2 on bad input (one line on stderr naming file, field and
+value; no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from models.errors import InputError
+
+EXIT_OK, EXIT_FAIL, EXIT_INPUT = 0, 1, 2
+
+
+class UsageError(InputError):
+    def __init__(self, message: str):
+        super().__init__("", "", message)
+
+
+# -- build ------------------------------------------------------------------------------
+
+
+def cmd_build(args) -> int:
+    from models.mjcf import load_arm, write_mjcf
+
+    arm = load_arm(args.model)
+    out = write_mjcf(arm, args.output, timestep=args.timestep)
+    print(f"wrote {out}: {len(arm.bodies)} bodies, {arm.nq} joints {list(arm.joint_names)}, "
+          f"{len(arm.motors)} motors, total mass {arm.total_mass:.6g} kg")
+    return EXIT_OK
+
+
+# -- run / torques ----------------------------------------------------------------------
+
+
+def _scenarios(paths: list[str]) -> list[Path]:
+    if paths:
+        return [Path(p) for p in paths]
+    from sim.check import default_scenarios
+
+    found = default_scenarios()
+    if not found:
+        raise UsageError("no scenario given and no shipped scenarios found")
+    return found
+
+
+def _load(paths, overrides=None):
+    from models.scenario import load_scenario
+
+    return [load_scenario(p, overrides=overrides) for p in _scenarios(paths)]
+
+
+def _progress(total: int, desc: str):
+    """A tqdm progress bar on a terminal when there are many cases; nothing otherwise."""
+    if total < 20 or not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc=desc, unit="case", file=sys.stderr, leave=False)
+
+    def update(done, n):
+        bar.n = done
+        bar.refresh()
+        if done >= n:
+            bar.close()
+
+    return update
+
+
+def cmd_run(args) -> int:
+    from sim.check import check_scenario
+    from sim.report_text import case_table
+
+    overrides = {"duration": args.duration, "timestep": args.timestep, "tolerance": args.tolerance}
+    scenarios = _load(args.scenario, overrides)
+    out = {"cases": []}
+    failed = False
+    tables = []
+    for sc in scenarios:
+        results = check_scenario(sc, progress=_progress(len(sc.cases), sc.path.name))
+        if not args.no_log:
+            from sim.mcap_log import write_log
+
+            path = write_log(results, scenario=sc, log_dir=Path(args.log_dir), decimate=args.log_every)
+            results = [r.with_log(str(path)) for r in results]
+        failed |= not all(r.passed for r in results)
+        out["cases"].extend(r.to_json() for r in results)
+        tables.append(case_table(sc, results))
+    if args.json:
+        print(json.dumps(out, indent=1, allow_nan=False))
+    else:
+        print("\n\n".join(tables))
+    return EXIT_FAIL if failed else EXIT_OK
+
+
+def cmd_torques(args) -> int:
+    from sim.check import analytic_only
+    from sim.report_text import torque_table
+
+    scenarios = _load(args.scenario)
+    out = {"cases": []}
+    tables = []
+    for sc in scenarios:
+        results = analytic_only(sc)
+        out["cases"].extend(_torques_json(r) for r in results)
+        tables.append(torque_table(sc, results))
+    if args.json:
+        print(json.dumps(out, indent=1, allow_nan=False))
+    else:
+        print("\n\n".join(tables))
+    return EXIT_OK
+
+
+def _torques_json(r) -> dict:
+    from sim.report_text import singularity_flags
+
+    d = r.to_json(simulation=False)
+    d["singularities"] = singularity_flags(r)
+    d["reactions"] = [{"joint": name, "force": list(map(float, rw[:3])), "moment": list(map(float, rw[3:]))}
+                      for name, rw in zip(r.joints, r.reactions)]
+    d["claimed"] = None if r.case.tau_claimed is None else {"tau": list(r.case.tau_claimed)}
+    return d
+
+
+# -- parser -----------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="eqcheck",
+        description="Verify static equilibrium of robot arms: analytic tau_eq (two methods), proven in MuJoCo.",
+    )
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    b = sub.add_parser("build", help="write the MJCF of a CAD parameter file (or re-export an MJCF)",
+                       description="Build the MuJoCo model (MJCF) of an arm from its CAD parameter file.")
+    b.add_argument("model", help="CAD parameter file (.toml) or MJCF (.xml)")
+    b.add_argument("-o", "--output", required=True, help="MJCF file to write")
+    b.add_argument("--timestep", type=float, default=0.001, help="simulation timestep in s (default 0.001)")
+    b.set_defaults(func=cmd_build)
+
+    r = sub.add_parser("run", help="check equilibrium of scenario cases in MuJoCo",
+                       description="Apply analytic tau_eq (and any claimed torques) as constant actuator input, "
+                                   "simulate headless, judge drift. Exit 0 if every analytic case passes, 1 if any "
+                                   "fails, 2 on bad input.")
+    r.add_argument("scenario", nargs="*", help="scenario files (default: the shipped seed-report scenarios)")
+    r.add_argument("--duration", type=float, help="simulated time per case, s (overrides the scenario)")
+    r.add_argument("--timestep", type=float, help="timestep, s (overrides the scenario)")
+    r.add_argument("--tolerance", type=float, help="largest |q(t) - q0| allowed, rad or m (overrides the scenario)")
+    r.add_argument("--log-dir", default="logs", help="directory for the MCAP log (default: logs/)")
+    r.add_argument("--log-every", type=int, default=1, metavar="N",
+                   help="log every N-th step (decimation; default 1 = every step)")
+    r.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
+    r.add_argument("--json", action="store_true", help="print one JSON object (SI units) instead of the table")
+    r.set_defaults(func=cmd_run)
+
+    t = sub.add_parser("torques", help="analytic torques only (both methods, singularities, joint reactions)",
+                       description="Compute tau_eq by the Jacobian and the recursive method, compare with "
+                                   "MuJoCo's inverse dynamics; no simulation.")
+    t.add_argument("scenario", nargs="*", help="scenario files (default: the shipped seed-report scenarios)")
+    t.add_argument("--json", action="store_true", help="print one JSON object (SI units)")
+    t.set_defaults(func=cmd_torques)
+
+    for register in _extra_commands():
+        register(sub)
+    return p
+
+
+def _extra_commands():
+    """Subcommands that live in their own modules (inspect, plot, import-simscape, report, sweep)."""
+    import importlib
+
+    out = []
+    for mod in ("sim.cli_logs", "sim.cli_simscape", "sim.cli_report", "sim.cli_sweep"):
+        try:
+            m = importlib.import_module(mod)
+        except ModuleNotFoundError as e:
+            if e.name != mod:
+                raise
+            continue
+        out.append(m.register)
+    return out
+
+
+def _check_numbers(args) -> None:
+    for name in ("duration", "timestep", "tolerance"):
+        v = getattr(args, name, None)
+        if v is not None and not (v > 0 and v < float("inf")):
+            raise UsageError(f"--{name}: must be a positive finite number, got {v}")
+    if getattr(args, "log_every", 1) is not None and getattr(args, "log_every", 1) < 1:
+        raise UsageError(f"--log-every: must be at least 1, got {args.log_every}")
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        _check_numbers(args)
+        return args.func(args)
+    except InputError as e:
+        print(f"eqcheck {args.command}: error: {e}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("eqcheck: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

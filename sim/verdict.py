@@ -1,0 +1,212 @@
+"""Drift verdicts that are honest about unstable equilibria.
+
+Near a holding pose q0 the arm obeys, to first order,
+
+    M ddq + K dq = dtau,      K = d tau_eq / dq at q0,
+
+where dtau is the error of the applied torque (tau_applied - tau_eq(q0)) and M
+the joint-space inertia. From rest, dq(t) = G(t) dtau with
+
+    G(t) = sum_k v_k w_k^T g(mu_k, t),   g(mu, t) = (1 - cos(sqrt(mu) t)) / mu,
+
+(mu_k, v_k) the eigenpairs of M^-1 K and w_k the rows of V^-1 M^-1; g is t^2/2
+for mu = 0, grows like cosh(lambda t)/lambda^2 for mu = -lambda^2 < 0 (an
+unstable pose) and stays bounded for mu > 0 (a stable one).
+
+* **Resolution** of joint j: the smallest torque error on joint j alone that
+  this horizon and tolerance would catch, ``tol / max_t max_i |G_ij(t)|``.
+* **Horizon**: an independently computed torque is never bitwise equal to the
+  simulator's own, and an unstable pose amplifies that round-off like
+  exp(lambda t). The verdict therefore judges the drift only up to the time at
+  which a torque error of round-off size (``ROUNDOFF`` x eps x the torque scale of
+  each joint) could have grown to a tenth of the tolerance; the result says so.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+EPS = np.finfo(float).eps
+ROUNDOFF = 100.0  # round-off floor in units of eps x torque scale
+FLOOR_SHARE = 0.1  # round-off may use at most this share of the tolerance
+
+
+@dataclass(frozen=True)
+class Stability:
+    """Linear stability of a holding pose: eigenvalues of M^-1 K (1/s^2)."""
+
+    kind: str  # 'stable' | 'marginal' | 'unstable'
+    growth_rate: float  # 1/s: largest lambda with a mode ~ exp(lambda t); 0 if none
+    eigenvalues: tuple[complex, ...]
+
+    def explain(self) -> str:
+        if self.kind == "unstable":
+            return (f"unstable equilibrium: the fastest mode grows like exp({self.growth_rate:.3g} t), so even a "
+                    f"round-off torque error (1e-16 relative) is amplified by exp({self.growth_rate:.3g} t) over time; "
+                    "drift grows even with exact torques, and the verdict bounds its horizon accordingly")
+        if self.kind == "marginal":
+            return "marginal equilibrium: a torque error makes the drift grow like t^2 (no restoring stiffness)"
+        return "stable equilibrium: gravity (or the loads) pull the arm back; a torque error gives a bounded offset"
+
+
+@dataclass(frozen=True)
+class Response:
+    """The linear drift response G(t) on the time grid: (nt x nq x nq)."""
+
+    time: np.ndarray
+    G: np.ndarray
+    stability: Stability
+
+
+def _g(mu: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(1 - cos(sqrt(mu) t)) / mu, complex-safe, exact t^2/2 at mu = 0. Shapes: mu (k,), t (nt,) -> (nt x k)."""
+    x = mu[None, :] * (t[:, None] ** 2)
+    small = np.abs(x) < 1e-3
+    s = np.sqrt(x.astype(complex))
+    with np.errstate(all="ignore"):
+        f = np.where(small, 1 - x / 12 + x * x / 360, 2 * (1 - np.cos(s)) / np.where(small, 1, x))
+    return 0.5 * (t[:, None] ** 2) * f
+
+
+def linear_response(M: np.ndarray, K: np.ndarray, time: np.ndarray) -> Response:
+    """G(t) for M ddq + K dq = dtau from rest. M, K: (nq x nq); time: (nt,) s."""
+    M = np.asarray(M, float)
+    K = np.asarray(K, float)
+    nq = M.shape[0]
+    A = np.linalg.solve(M, K)
+    mu, V = np.linalg.eig(A)
+    scale = max(float(np.max(np.abs(mu))), 1e-300) if nq else 1.0
+    if nq and np.linalg.cond(V) < 1e8:
+        W = np.linalg.solve(V, np.linalg.inv(M))
+        gt = _g(mu, np.asarray(time, float))
+        G = np.real(np.einsum("ik,tk,kj->tij", V, gt, W))
+    else:
+        G = _stepped(M, K, time)
+    re = np.real(mu)
+    unstable = re < -1e-9 * scale
+    growth = float(np.sqrt(np.max(-re[unstable]))) if np.any(unstable) else 0.0
+    if np.any(unstable):
+        kind = "unstable"
+    elif np.any(np.abs(mu) <= 1e-9 * scale) or scale <= 1e-12:
+        kind = "marginal"
+    else:
+        kind = "stable"
+    return Response(np.asarray(time, float), G, Stability(kind, growth, tuple(complex(m) for m in mu)))
+
+
+def _stepped(M, K, time) -> np.ndarray:
+    """G(t) by exact-enough stepping (fallback for defective M^-1 K)."""
+    nq = M.shape[0]
+    Minv = np.linalg.inv(M)
+    x = np.zeros((nq, nq))
+    v = np.zeros((nq, nq))
+    out = np.zeros((len(time), nq, nq))
+    for k in range(1, len(time)):
+        h = time[k] - time[k - 1]
+        for _ in range(4):
+            hs = h / 4
+            v = v + hs * Minv @ (np.eye(nq) - K @ x)
+            x = x + hs * v
+        out[k] = x
+    return out
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The judgement of one simulated drift.
+
+    ``max_drift``: largest |q(t) - q0| over the judged horizon (rad or m);
+    ``max_drift_full``: over the whole run; ``horizon``: seconds judged;
+    ``resolution``: per joint, the smallest torque error (N m or N) this horizon
+    and tolerance would catch; ``method``: how the horizon was chosen;
+    ``implied_error``: the torque error (per joint) that best explains the
+    observed drift under the linear model.
+    """
+
+    passed: bool
+    max_drift: float
+    max_drift_full: float
+    final_drift: tuple[float, ...]
+    horizon: float
+    resolution: tuple[float, ...]
+    method: str
+    implied_error: tuple[float, ...]
+    reasons: tuple[str, ...]
+
+
+def torque_floor(tau_scale: np.ndarray) -> np.ndarray:
+    """Round-off torque error per joint: ROUNDOFF * eps * scale (N m or N)."""
+    return ROUNDOFF * EPS * np.maximum(np.asarray(tau_scale, float), 1e-300)
+
+
+def judge(
+    *,
+    time: np.ndarray,
+    drift: np.ndarray,
+    response: Response,
+    tolerance: float,
+    tau_scale: np.ndarray,
+    extra_reasons=(),
+) -> Verdict:
+    """Judge a drift record.
+
+    time (nt,) s; drift (nt x nq) = q(t) - q0; response from `linear_response` on
+    the same time grid; tau_scale (nq,) the size of the torques summed in each
+    joint's equilibrium (for the round-off floor).
+    """
+    absd = np.abs(drift)
+    nt = len(time)
+    G = response.G
+    floor = torque_floor(tau_scale)
+    floor_drift = np.max(np.abs(G) @ floor, axis=-1) if G.size else np.zeros(nt)
+    bound = np.maximum.accumulate(floor_drift)
+    ok = bound <= FLOOR_SHARE * tolerance
+    last = nt - 1 if ok.all() else max(int(np.argmin(ok)) - 1, 1)
+    horizon = float(time[last])
+    if last == nt - 1:
+        method = f"drift judged over the full {time[-1]:.4g} s"
+    else:
+        method = (f"drift judged over the first {horizon:.4g} s of {time[-1]:.4g} s: the pose is "
+                  f"{response.stability.kind} (growth rate {response.stability.growth_rate:.3g} 1/s) and a round-off "
+                  f"torque error would exceed {FLOOR_SHARE:g} x tolerance after that")
+    window = absd[: last + 1]
+    max_drift = float(window.max()) if window.size else 0.0
+    peak = np.max(np.abs(G[: last + 1]), axis=(0, 1)) if G.size else np.zeros(0)
+    with np.errstate(divide="ignore"):
+        resolution = np.where(peak > 0, tolerance / np.where(peak > 0, peak, 1), np.inf)
+    implied = implied_torque_error(G[: last + 1], drift[: last + 1])
+    reasons = list(extra_reasons)
+    if not np.all(np.isfinite(drift)):
+        reasons.append("the simulation diverged (non-finite state)")
+    if max_drift > tolerance:
+        j = int(np.argmax(window.max(axis=0)))
+        reasons.append(f"drift {max_drift:.3g} exceeds tolerance {tolerance:.3g} (joint {j})")
+    if last < min(10, nt - 1):
+        reasons.append(f"horizon too short to judge ({horizon:.3g} s): the pose amplifies round-off too fast; "
+                       "use a smaller duration or a larger tolerance")
+    return Verdict(
+        passed=not reasons,
+        max_drift=max_drift,
+        max_drift_full=float(absd.max()) if absd.size and np.all(np.isfinite(absd)) else float("inf"),
+        final_drift=tuple(float(x) for x in drift[-1]),
+        horizon=horizon,
+        resolution=tuple(float(x) for x in resolution),
+        method=method,
+        implied_error=tuple(float(x) for x in implied),
+        reasons=tuple(reasons),
+    )
+
+
+def implied_torque_error(G: np.ndarray, drift: np.ndarray) -> np.ndarray:
+    """Least-squares dtau with drift(t) ~ G(t) dtau. G (nt x nq x nq), drift (nt x nq) -> (nq,)."""
+    nq = drift.shape[1] if drift.ndim == 2 else 0
+    if nq == 0 or not np.all(np.isfinite(drift)):
+        return np.full(nq, np.nan)
+    A = G.reshape(-1, nq)
+    b = drift.reshape(-1)
+    if not np.any(A):
+        return np.zeros(nq)
+    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+    return sol
