@@ -251,6 +251,16 @@ def read_cad(path: str | Path) -> ArmModel:
         for c in children.get(name, []):
             order.append(c.child)
     unreached = [n for n in parts if n not in order]
+    for start in unreached:
+        seen, p = [], start
+        while p in incoming and p not in seen:
+            seen.append(p)
+            p = incoming[p].parent
+        if p in seen:
+            loop = seen[seen.index(p):] + [p]
+            raise InputError(file, f"{incoming[p].field}.parent",
+                             f"the connections form a loop {' -> '.join(reversed(loop))}: the parts must form a "
+                             "tree rooted at the ground (cut one connection)")
     if unreached:
         raise InputError(file, "part", f"parts not connected to the ground {fmt(ground)}: {unreached} "
                                        "(every part needs a joint or weld path to the ground; loops are not allowed)")
