@@ -83,9 +83,9 @@ class Reader:
         return check_number(self.file, self.field(key), v, positive=positive, nonnegative=nonnegative, nonzero=nonzero)
 
     def vector(self, key: str, n: int | None = 3, default=_MISSING, *, nonzero=False) -> tuple[float, ...]:
-        v = self.raw(key, default)
-        if v is None and default is None:
-            return None
+        if key not in self.table and default is not _MISSING:
+            return None if default is None else tuple(float(x) for x in default)
+        v = self.raw(key)
         return check_vector(self.file, self.field(key), v, n, nonzero=nonzero)
 
     def tables(self, key: str) -> list["Reader"]:

@@ -19,6 +19,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from analysis.kinematics import point_jacobian
 from analysis.statics import tau_eq_jacobian, tau_eq_recursive
 from analysis.wrench import Load, resolve_load
 from models.arm import ArmModel
@@ -168,19 +169,21 @@ def resolve_loads(arm: ArmModel, case: CaseSpec) -> tuple[Load, ...]:
 
 
 def torque_scale(arm: ArmModel, q: np.ndarray, loads: tuple[Load, ...], *, gravity: bool) -> np.ndarray:
-    """Per joint, the sum of the magnitudes of every contribution to tau_eq (N m or N).
+    """Per joint, sum_k |J_kj| |W_k| over every term of every wrench's contribution (N m or N).
 
-    The round-off of an independently computed torque is a few eps of this, not
-    of the (possibly cancelling) total.
+    The round-off of an independently computed torque is a few eps of this sum of
+    magnitudes, not of the total, which may cancel to zero (a force through a
+    joint axis, a balanced pose).
     """
     scale = np.zeros(arm.nq)
     g = np.asarray(arm.gravity)
+    terms = [(ld.body, ld.point, np.concatenate([ld.moment, ld.force])) for ld in loads]
     if gravity:
-        for i, b in enumerate(arm.bodies):
-            if b.mass > 0:
-                scale += np.abs(tau_eq_jacobian(arm, q, (Load(i, b.com, b.mass * g),), gravity=False))
-    for ld in loads:
-        scale += np.abs(tau_eq_jacobian(arm, q, (ld,), gravity=False))
+        terms += [(i, b.com, np.concatenate([np.zeros(3), b.mass * g])) for i, b in enumerate(arm.bodies)
+                  if b.mass > 0]
+    for body, point, w in terms:
+        J = np.asarray(point_jacobian(arm, q, body, point))  # (6 x nq), [angular; linear]
+        scale += np.abs(J).T @ np.abs(w)
     return scale
 
 
@@ -344,7 +347,7 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
                                drift, verdict, tuple(sats[k]))
     results = []
     for i, it in enumerate(items):
-        diff = float(np.max(np.abs(it.tau_eq - it.tau_mujoco) / np.maximum(it.tau_scale, 1e-300))) if it.arm.nq else 0.0
+        diff = mujoco_difference(it)
         notes = list(it.notes)
         if diff > MUJOCO_AGREEMENT and np.max(np.abs(it.tau_eq - it.tau_mujoco)) > 1e-12:
             notes.append(f"analytic tau_eq differs from MuJoCo's inverse dynamics by {diff:.3g} (relative): "
@@ -354,14 +357,25 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
         if at_limit:
             notes.append(f"pose at the joint limit of {at_limit}: limits are off for the check, so the limit "
                          "cannot hold a wrong torque")
-        results.append(CaseResult(
-            case=it.case, arm=it.arm, loads=it.loads, tau_eq=tuple(map(float, it.tau_eq)),
-            tau_recursive=tuple(map(float, it.tau_rec)), tau_mujoco=tuple(map(float, it.tau_mujoco)),
-            mujoco_difference=diff, tau_scale=tuple(map(float, it.tau_scale)), M=it.M, K=it.K,
-            stability=responses[i].stability, analytic=runs[(i, "analytic")], claimed=runs.get((i, "claimed")),
-            notes=tuple(notes), reactions=it.reactions,
-        ))
+        results.append(_result(it, responses[i].stability, runs[(i, "analytic")], runs.get((i, "claimed")), notes))
     return results
+
+
+def mujoco_difference(it: _Prepared) -> float:
+    """max_j |tau_eq - tau_mujoco|_j / scale_j: the analytic vs MuJoCo disagreement, relative to round-off scale."""
+    if not it.arm.nq:
+        return 0.0
+    floor = 1e-12 * max(float(np.max(it.tau_scale)), 1e-300)
+    return float(np.max(np.abs(it.tau_eq - it.tau_mujoco) / np.maximum(it.tau_scale, floor)))
+
+
+def _result(it: _Prepared, stability: Stability, analytic: Run | None, claimed: Run | None, notes) -> CaseResult:
+    return CaseResult(
+        case=it.case, arm=it.arm, loads=it.loads, tau_eq=tuple(map(float, it.tau_eq)),
+        tau_recursive=tuple(map(float, it.tau_rec)), tau_mujoco=tuple(map(float, it.tau_mujoco)),
+        mujoco_difference=mujoco_difference(it), tau_scale=tuple(map(float, it.tau_scale)), M=it.M, K=it.K,
+        stability=stability, analytic=analytic, claimed=claimed, notes=tuple(notes), reactions=it.reactions,
+    )
 
 
 def _joint_effort(it: _Prepared, ctrl: np.ndarray) -> np.ndarray:
@@ -402,13 +416,7 @@ def analytic_only(scenario: Scenario) -> list[CaseResult]:
             cms[key] = prepare(arm, path=case.model_path, timestep=case.timestep)
         it = prepare_case(case, arm, cms[key])
         resp = linear_response(it.M, it.K, np.zeros(1))
-        diff = float(np.max(np.abs(it.tau_eq - it.tau_mujoco) / np.maximum(it.tau_scale, 1e-300))) if arm.nq else 0.0
-        out.append(CaseResult(
-            case=case, arm=arm, loads=it.loads, tau_eq=tuple(map(float, it.tau_eq)),
-            tau_recursive=tuple(map(float, it.tau_rec)), tau_mujoco=tuple(map(float, it.tau_mujoco)),
-            mujoco_difference=diff, tau_scale=tuple(map(float, it.tau_scale)), M=it.M, K=it.K,
-            stability=resp.stability, analytic=None, claimed=None, notes=tuple(it.notes), reactions=it.reactions,
-        ))
+        out.append(_result(it, resp.stability, None, None, it.notes))
     return out
 
 
