@@ -1,7 +1,7 @@
 """Static singularities and reciprocal wrenches at an end-effector point (no MuJoCo).
 
 Statics chapter, section 4.6: the 6 x nq Jacobian J of a point is singular when
-rank J < min(6, nq). The null space of J^T, of dimension 6 - rank J, is spanned by
+rank J < min(6, n), n the number of joints that move the body. The null space of J^T, of dimension 6 - rank J, is spanned by
 the reciprocal wrenches: loads W = [moment; force] at the point that need no joint
 effort, J^T W = 0 (the joint structure carries them). There are 6 - rank of them
 even at a regular pose when nq < 6.
@@ -39,7 +39,7 @@ class SingularityReport:
     ``jacobian`` (6 x nq) [angular; linear], world axes; ``singular_values``
     (min(6, nq),) descending; ``rank``; ``condition_number`` s_max / s_min over the
     min(6, nq) singular values (inf when the smallest is zero, or nq == 0);
-    ``singular`` rank < min(6, nq);
+    ``singular`` rank < min(6, n), n = number of joints that move the body;
     ``reciprocal_wrenches`` (6 x (6 - rank)): orthonormal columns [moment (N m);
     force (N)] about the point, world axes, with J^T W = 0 (up to ``tol``);
     ``point_world`` (3,) m; ``flag`` a one-line summary; ``descriptions`` one line
@@ -102,7 +102,9 @@ def analyse(arm: ArmModel, q, *, body, point, tol: float = 1e-9) -> SingularityR
     rots, origins, _, zs, anchors = _fk_flat(topo, q[None])
     p_world = (origins[b] + _rotate(rots[b], point))[0]
     jac = jacobian_at(topo, zs, anchors, b, p_world[None])[0]
-    k = min(6, topo.nq)
+    # only the joints that move the body can act on its points: judge rank against them
+    nmove = int(np.sum(topo.ancestor_joints[b]))
+    k = min(6, nmove)
     if topo.nq:
         u, s, _ = np.linalg.svd(jac, full_matrices=True)
         s = s[:k]
@@ -119,12 +121,13 @@ def analyse(arm: ArmModel, q, *, body, point, tol: float = 1e-9) -> SingularityR
     descriptions = tuple(describe_wrench(recip[:, c], p_world, tol=max(tol, 1e-12)) for c in range(recip.shape[1]))
     nrec = recip.shape[1]
     if singular:
-        flag = (f"SINGULAR: rank {rank} < min(6, nq) = {k}; smallest singular value {s[-1]:.3g}; "
+        flag = (f"SINGULAR: rank {rank} < min(6, n) = {k} (n = {nmove} joints move this body); "
+                f"smallest singular value {s[-1]:.3g}; "
                 f"{nrec} reciprocal wrench{'es' if nrec != 1 else ''}")
     else:
-        flag = f"regular: rank {rank} = min(6, nq), condition number {cond:.3g}"
+        flag = f"regular: rank {rank} = min(6, n) with n = {nmove} joints moving this body, condition number {cond:.3g}"
         if nrec:
-            flag += f"; {nrec} reciprocal wrench{'es' if nrec != 1 else ''} (nq < 6)"
+            flag += f"; {nrec} reciprocal wrench{'es' if nrec != 1 else ''} (fewer than 6 joints move it)"
     for name, arr in (("s", s), ("u", recip), ("jac", jac), ("p", p_world)):
         arr.setflags(write=False)
     return SingularityReport(

@@ -413,6 +413,10 @@ def test_few_joints_are_regular_but_have_reciprocal_wrenches():
     assert stretched.rank == 2  # the 6 x 2 J keeps rank 2 (angular rows); the planar 2 x 2 part is singular
     with pytest.raises(ValueError, match="q: analyse takes one configuration"):
         analyse(arm, np.zeros((2, 2)), body=1, point=(0, 0, 0))
+    # a point on the first link is moved by one joint only: rank 1 = min(6, 1) is regular, not singular
+    first = analyse(arm, [0.4, 0.8], body=0, point=(0.1, 0, 0))
+    assert first.rank == 1 and not first.singular and "1 joints moving" in first.flag
+    assert first.reciprocal_wrenches.shape == (6, 5)
 
 
 # ----------------------------------------------------------------------------- loads API
