@@ -84,7 +84,10 @@ def test_gravity_torque_is_the_gradient_of_the_potential(case):
         vm = -np.sum(masses * (forward_kinematics(arm, q - dq).coms @ g))
         grad[j] = (vp - vm) / (2 * h)
     tau = tau_eq_jacobian(arm, q)
-    np.testing.assert_array_less(np.abs(tau - grad), 1e-7 * tau_scale(arm, q, ()) + 1e-9)
+    # central differences: truncation ~ h^2, round-off of V ~ eps * sum |m g . c| / h
+    v_abs = np.sum(np.abs(masses * (forward_kinematics(arm, q).coms @ g)))
+    fd_noise = 10 * np.finfo(float).eps * v_abs / h
+    np.testing.assert_array_less(np.abs(tau - grad), 1e-7 * tau_scale(arm, q, ()) + fd_noise + 1e-12)
     np.testing.assert_allclose(tau_eq_recursive(arm, q).tau, tau, rtol=0, atol=1e-10 * tau_scale(arm, q, ()).max())
 
 
