@@ -1,0 +1,337 @@
+"""`eqcheck sweep`: analytic tau_eq over the workspace, worst cases against the motor ratings,
+the headroom map (.npz + .png), the worst poses verified in MuJoCo.
+
+Picked up by `sim.cli` through ``register(subparsers)``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import sys
+from pathlib import Path
+
+from models import units
+from models.errors import InputError
+
+EXIT_OK, EXIT_FAIL = 0, 1
+DEFAULT_SAMPLES = 10_000
+
+HELP = """\
+Sweep the analytic equilibrium torques over a grid or random samples of the joint space
+(within the joint limits) and of a payload, report per joint the worst case against the
+motor (capacity = |rating x gear|, headroom = capacity - |tau|), save the headroom map to
+DIR (sweep.npz, sweep.png) and verify the K worst poses in MuJoCo.
+
+poses:
+  --grid JOINT=START:STOP:STEP[UNIT]   grid of one joint, both ends included (repeat per joint)
+  --grid JOINT=VALUE[UNIT]             hold a joint at one value
+  --grid JOINT=START:STOP[UNIT]        with --samples: sample that joint in [START, STOP] only
+  --samples N                          N uniform random poses within the limits (seeded by --seed);
+                                       default when no --grid is given: --samples 10000
+  Joints not named by --grid: held at 0 (or the limit nearest 0) in a grid, sampled over their
+  whole range with --samples. Unlimited revolute joints range over [-pi, pi].
+  UNIT: deg | rad (revolute), m | cm | mm | in (prismatic); default --angle-unit / --length-unit
+  (rad and m), e.g. joint1=0:180:10deg or slide=0:0.4:0.05.
+
+loads (world axes; points in the frame of BODY, a body or CAD part name, in --length-unit):
+  --load BODY:FX,FY,FZ[,MX,MY,MZ][@PX,PY,PZ]   a force (N) and couple (N*<length-unit>) in every pose;
+                                              point default: the body's centre of mass (repeatable)
+  --payload BODY:M0:M1:DM[@PX,PY,PZ]           a payload mass range in kg (both ends included), its
+                                              weight m * gravity at the point: one more sweep dimension
+  --payload BODY:M[@PX,PY,PZ]                  one payload mass
+
+output: DIR/sweep.npz (named SI arrays: q, tau, capacity, headroom, utilisation, payload_mass,
+  joint_names, grid_shape, axis_<joint>, worst_*), DIR/sweep.png (heat map for 2 swept joints
+  of a grid, curves for 1, histograms otherwise), a table or (--json) one JSON object in SI.
+exit status: 0 every verified pose holds and no rated joint is beyond its capacity; 1 otherwise;
+  2 bad input (one line on stderr).
+"""
+
+_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_UNIT = r"[A-Za-z]*"
+
+
+def _fail(field: str, message: str) -> InputError:
+    return InputError("", field, message)
+
+
+def _numbers(text: str, n: tuple[int, ...], field: str, what: str) -> list[float]:
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise _fail(field, f"{what}: expected {' or '.join(map(str, n))} comma-separated numbers, "
+                           f"got {text!r}") from None
+    if len(vals) not in n or not all(math.isfinite(v) for v in vals):
+        raise _fail(field, f"{what}: expected {' or '.join(map(str, n))} finite comma-separated numbers, "
+                           f"got {text!r}")
+    return vals
+
+
+def parse_grid(items, arm, *, angle_unit: str, length_unit: str) -> dict:
+    """--grid strings -> {joint: (start, stop, step or None)} in SI."""
+    kinds = {j.name: j.kind for j in arm.joints}
+    out = {}
+    for text in items or ():
+        m = re.fullmatch(rf"\s*([^=\s]+)\s*=\s*({_NUM})(?::({_NUM}))?(?::({_NUM}))?\s*({_UNIT})\s*", text)
+        if not m:
+            raise _fail("--grid", f"malformed {text!r}: expected JOINT=START:STOP:STEP[UNIT] or JOINT=VALUE[UNIT], "
+                                  "e.g. joint1=0:180:10deg")
+        name, a, b, c, unit = m.groups()
+        if name not in kinds:
+            raise _fail("--grid", f"unknown joint {name!r} in {text!r}; the model's joints are {list(kinds)}")
+        if name in out:
+            raise _fail("--grid", f"joint {name!r} given twice")
+        prismatic = kinds[name] == "prismatic"
+        table, default = (units.LENGTH, length_unit) if prismatic else (units.ANGLE, angle_unit)
+        unit = unit or default
+        if unit not in table:
+            raise _fail("--grid", f"unit {unit!r} in {text!r} does not fit the {kinds[name]} joint {name!r}; "
+                                  f"use one of {sorted(table)}")
+        f = table[unit]
+        start = float(a) * f
+        if b is None:
+            out[name] = (start, start, None)
+        else:
+            out[name] = (start, float(b) * f, None if c is None else float(c) * f)
+    return out
+
+
+def _split_point(text: str, field: str, L: float):
+    if "@" in text:
+        head, _, pt = text.partition("@")
+        return head, tuple(v * L for v in _numbers(pt, (3,), field, "point"))
+    return text, None
+
+
+def _resolve(arm, body: str, field: str):
+    try:
+        arm.locate(body)
+    except ValueError as e:
+        raise _fail(field, str(e)) from None
+
+
+def parse_load(text: str, arm, *, length_unit: str):
+    """--load BODY:FX,FY,FZ[,MX,MY,MZ][@PX,PY,PZ] -> (body, point or None, force, moment) SI."""
+    L = units.LENGTH[length_unit]
+    head, point = _split_point(text, "--load", L)
+    body, sep, vec = head.partition(":")
+    if not sep or not body.strip():
+        raise _fail("--load", f"malformed {text!r}: expected BODY:FX,FY,FZ[,MX,MY,MZ][@PX,PY,PZ]")
+    body = body.strip()
+    _resolve(arm, body, "--load")
+    v = _numbers(vec, (3, 6), "--load", f"force in {text!r}")
+    moment = tuple(x * L for x in v[3:]) if len(v) == 6 else (0.0, 0.0, 0.0)
+    return body, point, tuple(v[:3]), moment
+
+
+def parse_payload(text: str, arm, *, length_unit: str):
+    """--payload BODY:M0:M1:DM[@P] or BODY:M[@P] -> (body, point or None, masses kg)."""
+    import numpy as np
+
+    L = units.LENGTH[length_unit]
+    head, point = _split_point(text, "--payload", L)
+    m = re.fullmatch(rf"\s*([^:]+?)\s*:\s*({_NUM})(?::({_NUM}):({_NUM}))?\s*", head)
+    if not m:
+        raise _fail("--payload", f"malformed {text!r}: expected BODY:M0:M1:DM[@PX,PY,PZ] (kg) or BODY:M[@PX,PY,PZ]")
+    body, a, b, c = m.groups()
+    _resolve(arm, body, "--payload")
+    m0 = float(a)
+    if b is None:
+        masses = (m0,)
+    else:
+        m1, dm = float(b), float(c)
+        if not dm > 0:
+            raise _fail("--payload", f"mass step must be > 0, got {dm:g} kg in {text!r}")
+        if m1 < m0:
+            raise _fail("--payload", f"mass range {m0:g}..{m1:g} kg is empty in {text!r}")
+        n = int(math.floor((m1 - m0) / dm + 1e-9)) + 1
+        masses = tuple(float(x) for x in m0 + dm * np.arange(n))
+    if min(masses) < 0:
+        raise _fail("--payload", f"masses must be >= 0 kg, got {min(masses):g} in {text!r}")
+    return body, point, masses
+
+
+def _progress(total: int):
+    if not sys.stderr.isatty() or total < 1:
+        return None, None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc="sweep", unit="pose", unit_scale=True, file=sys.stderr, leave=False)
+
+    def update(done, n):
+        bar.n = done
+        bar.refresh()
+
+    return update, bar
+
+
+def _client(address: str | None):
+    if not address:
+        return None
+    try:
+        from distributed import Client
+    except ImportError:
+        raise _fail("--scheduler", "needs dask[distributed]: pip install 'eqcheck[cluster]'") from None
+    try:
+        return Client(address, timeout="10s")
+    except (OSError, TimeoutError, ValueError) as e:
+        raise _fail("--scheduler", f"cannot reach the Dask scheduler {address!r}: {' '.join(str(e).split())}") from None
+
+
+def cmd_sweep(args) -> int:
+    import numpy as np
+
+    from analysis.sweep import Payload, make_spec, sweep
+    from analysis.wrench import resolve_load
+    from models.mjcf import load_arm
+    from sim.sweep import plot_map, save_npz, verify
+
+    for name, val in (("--samples", args.samples), ("--chunk", args.chunk), ("--threads", args.threads)):
+        if val is not None and val < 1:
+            raise _fail(name, f"must be at least 1, got {val}")
+    if args.verify < 0:
+        raise _fail("--verify", f"must be >= 0, got {args.verify}")
+    for name in ("duration", "timestep", "tolerance"):
+        v = getattr(args, name)
+        if v is not None and not (v > 0 and math.isfinite(v)):
+            raise _fail(f"--{name}", f"must be a positive finite number, got {v}")
+    model = Path(args.model)
+    if not model.is_file():
+        raise InputError(str(model), "", "model file not found")
+    arm = load_arm(model)
+    ranges = parse_grid(args.grid, arm, angle_unit=args.angle_unit, length_unit=args.length_unit)
+    samples = args.samples
+    if samples is None and not any(v[1] > v[0] for v in ranges.values()):
+        samples = DEFAULT_SAMPLES
+    loads = []
+    load_specs = []
+    for text in args.load or ():
+        body, point, force, moment = parse_load(text, arm, length_unit=args.length_unit)
+        loads.append(resolve_load(arm, body_or_part=body, point=point, force=force, moment=moment))
+        load_specs.append({"body": body, "point": None if point is None else list(point), "force": list(force),
+                           "moment": list(moment)})
+    payload = None
+    if args.payload:
+        body, point, masses = parse_payload(args.payload, arm, length_unit=args.length_unit)
+        ld = resolve_load(arm, body_or_part=body, point=point, force=(0.0, 0.0, 0.0))
+        payload = Payload(ld.body, ld.point, masses, body)
+    spec = make_spec(arm, ranges, samples=samples, seed=args.seed, loads=tuple(loads), payload=payload)
+    out_dir = Path(args.output)
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    client = _client(args.scheduler)
+    update, bar = _progress(spec.npose)
+    try:
+        res = sweep(arm, spec, chunk=args.chunk, method=args.method, client=client,
+                    threads=args.threads or os.cpu_count() or 1, progress=update)
+    finally:
+        if bar is not None:
+            bar.close()
+        if client is not None:
+            client.close()
+    npz = save_npz(res, out_dir / "sweep.npz")
+    png = plot_map(res, out_dir / "sweep.png", angle_unit=args.angle_unit if args.angle_unit != "rad" else "deg",
+                   length_unit=args.length_unit, title=f"{arm.name}: {spec.mode} sweep, {spec.npose} poses x "
+                                                         f"{len(spec.payload_masses)} payloads")
+    checks = []
+    if args.verify:
+        checks = verify(res, arm, model, args.verify, duration=args.duration, timestep=args.timestep,
+                        tolerance=args.tolerance)
+    worst = res.worst()
+    over = [w["joint"] for w in worst if w["headroom"] is not None and w["headroom"] < 0]
+    passed = all(c.held for c in checks) and not over
+    doc = {
+        "model": str(model),
+        "joints": list(res.joint_names),
+        "joint_types": list(res.joint_kinds),
+        "mode": spec.mode,
+        "npose": spec.npose,
+        "npayload": len(spec.payload_masses),
+        "method": res.method,
+        "seconds": res.seconds,
+        "poses_per_second": spec.npose * len(spec.payload_masses) / res.seconds if res.seconds > 0 else None,
+        "scheduler": args.scheduler,
+        "gravity": list(arm.gravity),
+        "loads": load_specs,
+        "payload": None if payload is None else {"body": payload.label, "point": list(payload.point),
+                                                  "masses": list(payload.masses)},
+        "worst": worst,
+        "beyond_capacity": over,
+        "verification": [c.to_json() for c in checks],
+        "files": {"npz": str(npz), "png": str(png)},
+        "passed": passed,
+    }
+    if args.json:
+        print(json.dumps(doc, indent=1, allow_nan=False))
+    else:
+        print(_table(res, worst, checks, args, npz, png, over))
+    return EXIT_OK if passed else EXIT_FAIL
+
+
+def _table(res, worst, checks, args, npz, png, over) -> str:
+    A = units.ANGLE[args.angle_unit]
+    L = units.LENGTH[args.length_unit]
+
+    def qfmt(q):
+        return "[" + ", ".join(f"{x / (L if k == 'prismatic' else A):.4g}" for x, k in zip(q, res.joint_kinds)) + "]"
+
+    spec = res.spec
+    lines = [f"{spec.mode} sweep of {spec.npose} poses x {len(spec.payload_masses)} payloads "
+             f"({res.method}, {res.seconds:.3g} s); q in {args.angle_unit} / {args.length_unit}, torques in N m / N",
+             f"{'joint':12s} {'worst |tau|':>12s} {'capacity':>10s} {'headroom':>10s} {'use':>7s}  pose q, payload"]
+    for w in worst:
+        cap = "unrated" if w["capacity"] is None else f"{w['capacity']:.4g}"
+        head = "-" if w["headroom"] is None else f"{w['headroom']:.4g}"
+        use = "-" if w["utilisation"] is None else f"{100 * w['utilisation']:.1f}%"
+        lines.append(f"{w['joint']:12s} {w['abs_tau']:12.5g} {cap:>10s} {head:>10s} {use:>7s}  "
+                     f"{qfmt(w['q'])}, {w['payload_mass']:g} kg")
+    if over:
+        lines.append(f"BEYOND CAPACITY somewhere in the sweep: {over}")
+    if checks:
+        lines.append(f"verification of the {len(checks)} worst poses in MuJoCo ({res.method} torques as claimed):")
+        for c in checks:
+            verdict = "held" if c.held else "FAILED"
+            lines.append(f"  {c.name:8s} q = {qfmt(c.q)}, payload {c.payload_mass:g} kg: {verdict}, "
+                         f"max drift {c.max_drift:.3g} ({c.stability})")
+            for r in c.reasons:
+                lines.append(f"           {r}")
+    else:
+        lines.append("verification skipped (--verify 0)")
+    lines.append(f"wrote {npz} and {png}")
+    return "\n".join(lines)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("sweep", help="worst-case torques over the workspace and payloads, headroom map",
+                              description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("model", help="CAD parameter file (.toml) or MJCF (.xml)")
+    p.add_argument("--grid", action="append", metavar="JOINT=START:STOP:STEP[UNIT]",
+                   help="grid (or fixed value, or sampled range) of one joint; repeat per joint")
+    p.add_argument("--samples", type=int, metavar="N", help="N random poses within the limits instead of a grid")
+    p.add_argument("--seed", type=int, default=0, help="random seed for --samples (default 0)")
+    p.add_argument("--load", action="append", metavar="BODY:FX,FY,FZ[,MX,MY,MZ][@PX,PY,PZ]",
+                   help="a fixed external load in every pose (repeatable)")
+    p.add_argument("--payload", metavar="BODY:M0:M1:DM[@PX,PY,PZ]", help="payload mass range in kg at a point")
+    p.add_argument("--angle-unit", default="rad", choices=sorted(units.ANGLE),
+                   help="default unit of revolute --grid values and of displayed angles (default rad)")
+    p.add_argument("--length-unit", default="m", choices=sorted(units.LENGTH),
+                   help="default unit of prismatic --grid values, load points and couples (default m)")
+    p.add_argument("--verify", type=int, default=5, metavar="K",
+                   help="verify the K worst poses in MuJoCo (default 5; 0 skips the simulation)")
+    p.add_argument("--duration", type=float, help="simulated time per verified pose, s (default 2)")
+    p.add_argument("--timestep", type=float, help="timestep, s (default 0.001)")
+    p.add_argument("--tolerance", type=float, help="largest drift allowed, rad or m (default 1e-6)")
+    p.add_argument("--method", default="kernel", choices=("kernel", "jacobian", "recursive"),
+                   help="analytic engine: the sweep kernel (default) or analysis.statics' methods")
+    p.add_argument("--chunk", type=int, default=100_000, metavar="N", help="poses per chunk / Dask task (default 1e5)")
+    p.add_argument("--threads", type=int, metavar="N", help="local threads for the chunks (default: all cores)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="run the chunks on this Dask scheduler (default: locally, in-process)")
+    p.add_argument("--json", action="store_true", help="print one JSON object (SI units) instead of the table")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="directory for sweep.npz and sweep.png")
+    p.set_defaults(func=cmd_sweep)

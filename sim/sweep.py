@@ -1,0 +1,215 @@
+"""Workspace sweeps, the MuJoCo side: verify the worst poses, save the headroom map.
+
+`analysis.sweep` computes tau_eq over the swept poses and payloads (no MuJoCo).
+Here the K worst of them are proven in simulation: each becomes a `CaseSpec`
+whose claimed torque is the SWEEP's own tau (so the numbers in the map are what
+is tested, not a recomputation), `sim.check.prepare_case` + `run_prepared` run
+them all in one `mujoco.rollout` call on every core, and a pose counts as held
+when both the sweep's torque and the check's own analytic torque pass.
+`save_npz` writes the map as named arrays, `plot_map` the picture.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from analysis.sweep import SweepResult
+from models.arm import PRISMATIC, ArmModel
+from models.scenario import DEFAULT_CHECK, CaseSpec, LoadSpec
+
+__all__ = ["Verification", "verify", "save_npz", "plot_map", "cases_for"]
+
+
+@dataclass(frozen=True)
+class Verification:
+    """One verified pose (SI): held = the sweep's torque and the analytic one both pass."""
+
+    name: str
+    pose_index: int
+    payload_index: int
+    q: tuple[float, ...]
+    payload_mass: float
+    tau_sweep: tuple[float, ...]
+    tau_eq: tuple[float, ...]
+    held: bool
+    max_drift: float
+    reasons: tuple[str, ...]
+    stability: str
+
+    def to_json(self) -> dict:
+        return {
+            "name": self.name, "pose_index": self.pose_index, "payload_index": self.payload_index,
+            "q": list(self.q), "payload_mass": self.payload_mass, "tau_sweep": list(self.tau_sweep),
+            "tau_eq": list(self.tau_eq), "passed": self.held,
+            "max_drift": self.max_drift if math.isfinite(self.max_drift) else None,
+            "reasons": list(self.reasons), "stability": self.stability,
+        }
+
+
+def _load_specs(arm: ArmModel, result: SweepResult, payload_index: int) -> tuple[LoadSpec, ...]:
+    spec = result.spec
+    out = [LoadSpec(arm.bodies[ld.body].name, ld.point, ld.force, ld.moment) for ld in spec.loads]
+    if spec.payload is not None:
+        m = float(spec.payload_masses[payload_index])
+        if m != 0.0:
+            f = tuple(m * g for g in arm.gravity)
+            out.append(LoadSpec(arm.bodies[spec.payload.body].name, spec.payload.point, f, (0.0, 0.0, 0.0)))
+    return tuple(out)
+
+
+def cases_for(result: SweepResult, arm: ArmModel, model_path, picks, *, duration: float, timestep: float,
+              tolerance: float) -> list[CaseSpec]:
+    """`CaseSpec` objects for the (pose, payload) pairs ``picks``, claiming the sweep's torques."""
+    cases = []
+    for n, (p, k) in enumerate(picks):
+        cases.append(CaseSpec(
+            name=f"worst{n + 1}", model_path=Path(model_path), q=tuple(float(x) for x in result.q[p]),
+            gravity=result.spec.gravity, loads=_load_specs(arm, result, k),
+            tau_claimed=tuple(float(x) for x in result.tau[p, k]), duration=float(duration),
+            timestep=float(timestep), tolerance=float(tolerance),
+            description=f"sweep pose {p}, payload {result.payload_masses[k]:g} kg"))
+    return cases
+
+
+def verify(result: SweepResult, arm: ArmModel, model_path, k: int = 5, *, duration: float | None = None,
+           timestep: float | None = None, tolerance: float | None = None, nthread: int | None = None,
+           picks=None) -> list[Verification]:
+    """Simulate the ``k`` worst poses of ``result`` (or the given (pose, payload) ``picks``)."""
+    from sim.check import prepare_case, run_prepared
+    from sim.model import prepare
+
+    duration = DEFAULT_CHECK["duration"] if duration is None else duration
+    timestep = DEFAULT_CHECK["timestep"] if timestep is None else timestep
+    tolerance = DEFAULT_CHECK["tolerance"] if tolerance is None else tolerance
+    picks = result.worst_cases(k) if picks is None else list(picks)
+    if not picks:
+        return []
+    model_path = Path(model_path).resolve()
+    cases = cases_for(result, arm, model_path, picks, duration=duration, timestep=timestep, tolerance=tolerance)
+    cm = prepare(arm, path=model_path, timestep=timestep)
+    items = [prepare_case(c, arm, cm) for c in cases]
+    out = []
+    for (p, kk), c, r in zip(picks, cases, run_prepared(items, nthread=nthread)):
+        reasons = []
+        for label, run in (("sweep torque", r.claimed), ("analytic torque", r.analytic)):
+            if run is not None and not run.passed:
+                reasons.extend(f"{label}: {x}" for x in run.verdict.reasons)
+        held = r.passed and r.claimed is not None and r.claimed.passed
+        out.append(Verification(c.name, int(p), int(kk), c.q, float(result.payload_masses[kk]), c.tau_claimed,
+                                r.tau_eq, held, float(r.claimed.verdict.max_drift), tuple(reasons),
+                                r.stability.kind))
+    return out
+
+
+# --------------------------------------------------------------------------------------
+# the map as data and as a picture
+# --------------------------------------------------------------------------------------
+def save_npz(result: SweepResult, path, **extra) -> Path:
+    """The headroom map as a compressed .npz of named SI arrays (see the CLI help)."""
+    path = Path(path)
+    spec = result.spec
+    worst = result.worst()
+    arrays = {
+        "joint_names": np.array(result.joint_names),
+        "joint_kinds": np.array(result.joint_kinds),
+        "mode": np.array(spec.mode),
+        "method": np.array(result.method),
+        "q": result.q,
+        "payload_mass": result.payload_masses,
+        "tau": result.tau,
+        "capacity": result.capacity,
+        "headroom": result.headroom,
+        "utilisation": result.utilisation,
+        "grid_shape": np.array(spec.grid_shape if spec.mode == "grid" else (spec.npose,), np.int64),
+        "worst_pose_index": np.array([w["pose_index"] for w in worst], np.int64),
+        "worst_payload_index": np.array([w["payload_index"] for w in worst], np.int64),
+        "worst_q": np.array([w["q"] for w in worst]).reshape(len(worst), -1),
+        "worst_tau": np.array([w["tau"] for w in worst]),
+        "seed": np.array(spec.seed),
+    }
+    for a in spec.axes:
+        arrays[f"axis_{a.joint}"] = a.values() if spec.mode == "grid" else np.array([a.start, a.stop])
+    arrays.update(extra)
+    np.savez_compressed(path, **arrays)
+    return path
+
+
+def _display(kind: str, angle_unit: str, length_unit: str) -> tuple[float, str]:
+    from models import units
+
+    if kind == PRISMATIC:
+        return units.LENGTH[length_unit], length_unit
+    return units.ANGLE[angle_unit], angle_unit
+
+
+def plot_map(result: SweepResult, path, *, angle_unit: str = "deg", length_unit: str = "m", title: str = "") -> Path:
+    """A PNG: heat maps over the two swept joints (grid with 2 swept joints), curves (1),
+    or per-joint histograms of |tau| (anything else). The colour is the headroom
+    (capacity - |tau|) of rated joints and |tau| of unrated ones, at the worst payload."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    spec = result.spec
+    nq = len(result.joint_names)
+    swept = spec.swept_joints
+    absd = np.abs(result.tau).max(axis=1)  # worst payload per pose: (npose x nq)
+    rated = np.isfinite(result.capacity)
+    ncol = min(nq, 3) or 1
+    nrow = max(1, math.ceil(nq / ncol))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 3.8 * nrow), squeeze=False)
+    worst = result.worst()
+    for j in range(nq):
+        ax = axes[j // ncol][j % ncol]
+        name = result.joint_names[j]
+        eff = "N" if result.joint_kinds[j] == PRISMATIC else "N m"
+        val = result.capacity[j] - absd[:, j] if rated[j] else absd[:, j]
+        label = f"headroom {eff}" if rated[j] else f"|tau| {eff} (unrated)"
+        if spec.mode == "grid" and len(swept) == 2:
+            a, b = swept
+            fa, ua = _display(result.joint_kinds[a], angle_unit, length_unit)
+            fb, ub = _display(result.joint_kinds[b], angle_unit, length_unit)
+            va, vb = spec.axes[a].values() / fa, spec.axes[b].values() / fb
+            grid = val.reshape(spec.grid_shape)
+            # move the two swept axes last; the other axes have one value each
+            img = np.moveaxis(grid, (a, b), (-2, -1)).reshape(len(va), len(vb))
+            cmap = "RdYlGn" if rated[j] else "viridis"
+            mesh = ax.pcolormesh(vb, va, img, shading="nearest", cmap=cmap)
+            fig.colorbar(mesh, ax=ax, label=label)
+            w = worst[j]
+            ax.plot(w["q"][b] / fb, w["q"][a] / fa, "k*", ms=12, label="worst")
+            if rated[j] and img.min() < 0 < img.max():
+                ax.contour(vb, va, img, levels=[0.0], colors="k", linewidths=1.0)
+            ax.set_xlabel(f"{result.joint_names[b]} ({ub})")
+            ax.set_ylabel(f"{result.joint_names[a]} ({ua})")
+            ax.legend(loc="upper right", fontsize=7)
+        elif spec.mode == "grid" and len(swept) == 1:
+            a = swept[0]
+            fa, ua = _display(result.joint_kinds[a], angle_unit, length_unit)
+            ax.plot(result.q[:, a] / fa, val, "-")
+            ax.set_xlabel(f"{result.joint_names[a]} ({ua})")
+            ax.set_ylabel(label)
+            if rated[j]:
+                ax.axhline(0.0, color="r", lw=0.8)
+        else:
+            ax.hist(absd[:, j], bins=60, color="tab:blue", alpha=0.8)
+            if rated[j]:
+                ax.axvline(result.capacity[j], color="r", lw=1.2, label="capacity")
+                ax.legend(fontsize=7)
+            ax.set_xlabel(f"|tau| {eff}")
+            ax.set_ylabel("poses")
+        ax.set_title(f"{name}: worst |tau| = {worst[j]['abs_tau']:.4g} {eff}", fontsize=9)
+    for j in range(nq, nrow * ncol):
+        axes[j // ncol][j % ncol].axis("off")
+    fig.suptitle(title or f"{spec.mode} sweep: {result.q.shape[0]} poses x {len(result.payload_masses)} payloads",
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
