@@ -1,0 +1,790 @@
+"""Drift logs (MCAP) read back without MuJoCo: arrays, metadata and the linear analyses.
+
+A log is written by `sim.mcap_log.write_log`: one MCAP file per scenario run,
+every case in it. This module owns the *layout* (topic names, schema names, the
+time epoch, the metadata keys) that the writer follows, and reads a log into
+numpy arrays for notebooks and for ``eqcheck inspect`` / ``eqcheck plot``::
+
+    from analysis.drift_log import load_log, residual_torque, stability
+    log = load_log("logs/seed_report-20250101T120000.000000Z.mcap")
+    case = log["ex1-p5"]
+    case.time, case.q, case.drift              # analytic run, (nt,), (nt x nq)
+    case.M, case.K                             # joint inertia and d tau_eq / dq at q0
+    stability(case.M, case.K).kind             # 'stable' | 'marginal' | 'unstable'
+    residual_torque(case, "claimed").tau       # torque error that explains the drift
+
+Time: message times are *simulated* time in integer nanoseconds, t = 0 of the
+simulation == 0 ns (displayed as the Unix epoch 1970-01-01T00:00:00Z); the
+same value is in ``log_time``, ``publish_time`` and the messages' ``timestamp``.
+The exact float time (s) is also in each drift message (``time``).
+
+JSON has no NaN or Infinity: a non-finite number (a diverged run) is written as
+``null`` and read back as NaN.
+
+Nothing here imports MuJoCo or `sim`: it is numpy and the ``mcap`` reader.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import re
+import struct
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from models.errors import InputError
+
+# --------------------------------------------------------------------------------------
+# layout shared with the writer (sim/mcap_log.py)
+# --------------------------------------------------------------------------------------
+FORMAT = "eqcheck.log/1"
+RUN_METADATA = "eqcheck.run"
+CASE_METADATA = "eqcheck.case"
+TIME_EPOCH = ("simulated time: t = 0 of the simulation is 0 ns, i.e. the Unix epoch 1970-01-01T00:00:00Z; "
+              "integer nanoseconds in log_time, publish_time and timestamp")
+WORLD_FRAME = "world"
+RUNS = ("analytic", "claimed")
+
+# per-step topics (one message per logged step) and the once-only scene topic
+JOINT_STATES, DRIFT, WRENCHES, TRANSFORMS, SCENE = "joint_states", "drift", "wrenches", "tf", "scene"
+PER_STEP = (JOINT_STATES, DRIFT, TRANSFORMS, WRENCHES)
+SCHEMA_NAMES = {
+    JOINT_STATES: "foxglove.JointStates",
+    TRANSFORMS: "foxglove.FrameTransforms",
+    SCENE: "foxglove.SceneUpdate",
+    DRIFT: "eqcheck.Drift",
+    WRENCHES: "eqcheck.Wrenches",
+}
+
+_SAFE = re.compile(r"[^A-Za-z0-9_.\-]")
+MAGIC = b"\x89MCAP0\r\n"
+_FOOTER = struct.Struct("<BQQQI")  # opcode, record length, summary_start, summary_offset_start, summary_crc
+FOOTER_OPCODE, DATA_END_OPCODE = 0x02, 0x0F
+
+
+def topic_prefix(name: str, taken: set[str] | None = None) -> str:
+    """A topic/frame-safe version of a case name (letters, digits, _ . -), unique within ``taken``."""
+    base = _SAFE.sub("_", name) or "case"
+    out, k = base, 1
+    while taken is not None and out in taken:
+        k += 1
+        out = f"{base}_{k}"
+    if taken is not None:
+        taken.add(out)
+    return out
+
+
+def run_prefix(prefix: str, run: str) -> str:
+    """``<case>`` for the analytic run, ``<case>/claimed`` for the claimed one (topics and frames)."""
+    return prefix if run == "analytic" else f"{prefix}/{run}"
+
+
+def topic(prefix: str, run: str, kind: str) -> str:
+    return f"/{run_prefix(prefix, run)}/{kind}"
+
+
+def frame_id(prefix: str, run: str, body: str) -> str:
+    return f"{run_prefix(prefix, run)}/{body}"
+
+
+# --------------------------------------------------------------------------------------
+# what a log holds
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class RunLog:
+    """One simulated trajectory as logged (only the logged steps).
+
+    ``step`` (n,) int: the simulation step of every logged sample (0 and the last
+    always among them); ``time`` (n,) s; ``q``, ``qdot``, ``effort``, ``drift``
+    (n x nq) in rad|m, rad/s|m/s, N m|N, rad|m; ``max_abs`` (n x nq): running
+    maximum of |drift| over *every* simulated step up to that sample (not only
+    the logged ones). ``meta``: what the writer knew about the run (tau, verdict).
+    """
+
+    label: str
+    step: np.ndarray
+    time: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    effort: np.ndarray
+    drift: np.ndarray
+    max_abs: np.ndarray
+    meta: dict
+
+    @property
+    def tau(self) -> np.ndarray:
+        return np.asarray(self.meta.get("tau", []), float)
+
+    @property
+    def verdict(self) -> dict:
+        return self.meta.get("verdict") or {}
+
+    @property
+    def passed(self) -> bool | None:
+        return self.verdict.get("passed")
+
+
+@dataclass(frozen=True, eq=False)
+class CaseLog:
+    """One case of the log: its metadata (decoded JSON) and its runs ('analytic', maybe 'claimed')."""
+
+    name: str
+    meta: dict
+    runs: dict
+
+    # -- metadata, typed ---------------------------------------------------------------
+    @property
+    def joints(self) -> list[str]:
+        return list(self.meta["joints"])
+
+    @property
+    def joint_types(self) -> list[str]:
+        return list(self.meta["joint_types"])
+
+    @property
+    def nq(self) -> int:
+        return len(self.meta["joints"])
+
+    @property
+    def q0(self) -> np.ndarray:
+        return np.asarray(self.meta["q0"], float)
+
+    @property
+    def M(self) -> np.ndarray:
+        return np.asarray(self.meta["M"], float).reshape(self.nq, self.nq)
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.asarray(self.meta["K"], float).reshape(self.nq, self.nq)
+
+    @property
+    def K_simulated(self) -> np.ndarray:
+        """d tau / dq of the loads as MuJoCo applies them (constant xfrc_applied); K if not stored.
+
+        It differs from ``K`` when a force acts off a body's centre of mass: the
+        simulator holds the force at the centre of mass and a fixed couple, while
+        ``K`` differentiates the force at its body point. The drift follows this one.
+        """
+        k = self.meta.get("K_simulated")
+        return self.K if k is None else np.asarray(k, float).reshape(self.nq, self.nq)
+
+    @property
+    def tau_eq(self) -> np.ndarray:
+        return np.asarray(self.meta["tau_eq"], float)
+
+    @property
+    def tau_claimed(self) -> np.ndarray | None:
+        c = self.meta.get("tau_claimed")
+        return None if c is None else np.asarray(c, float)
+
+    @property
+    def tau_scale(self) -> np.ndarray:
+        return np.asarray(self.meta["tau_scale"], float)
+
+    @property
+    def tolerance(self) -> float:
+        return float(self.meta["tolerance"])
+
+    @property
+    def timestep(self) -> float:
+        return float(self.meta["timestep"])
+
+    @property
+    def duration(self) -> float:
+        return float(self.meta["duration"])
+
+    @property
+    def integrator(self) -> str:
+        return str(self.meta.get("integrator", "Euler"))
+
+    @property
+    def verdict(self) -> dict:
+        return self.meta.get("verdict") or {}
+
+    @property
+    def horizon(self) -> float | None:
+        return self.verdict.get("horizon")
+
+    @property
+    def resolution(self) -> np.ndarray:
+        return _floats(self.verdict.get("resolution", []))
+
+    @property
+    def passed(self) -> bool | None:
+        return self.verdict.get("passed")
+
+    # -- the analytic run's arrays, for notebooks ----------------------------------------
+    @property
+    def analytic(self) -> RunLog | None:
+        return self.runs.get("analytic")
+
+    @property
+    def claimed(self) -> RunLog | None:
+        return self.runs.get("claimed")
+
+    def _a(self, name: str) -> np.ndarray:
+        if self.analytic is None:
+            raise KeyError(f"case {self.name!r}: the log holds no analytic run")
+        return getattr(self.analytic, name)
+
+    time = property(lambda self: self._a("time"))
+    q = property(lambda self: self._a("q"))
+    qdot = property(lambda self: self._a("qdot"))
+    effort = property(lambda self: self._a("effort"))
+    drift = property(lambda self: self._a("drift"))
+
+
+@dataclass(frozen=True, eq=False)
+class Log:
+    """A whole log: run metadata, cases by name, and what was not intact (``problems``)."""
+
+    path: Path
+    meta: dict
+    cases: dict
+    channel_counts: dict  # topic -> messages read
+    complete: bool = True
+    problems: tuple[str, ...] = ()
+    attachments: tuple[str, ...] = ()
+
+    def __getitem__(self, name: str) -> CaseLog:
+        try:
+            return self.cases[name]
+        except KeyError:
+            raise KeyError(f"no case {name!r} in {self.path}; cases: {list(self.cases)}") from None
+
+    def __iter__(self):
+        return iter(self.cases.values())
+
+    def __len__(self) -> int:
+        return len(self.cases)
+
+
+def _floats(values) -> np.ndarray:
+    return np.array([np.nan if v is None else v for v in values], dtype=float)
+
+
+# --------------------------------------------------------------------------------------
+# reading
+# --------------------------------------------------------------------------------------
+def _bad(path, field_, message) -> InputError:
+    return InputError(str(path), field_, message)
+
+
+def _check_envelope(path: Path, data: bytes) -> list[str]:
+    """Magic at both ends, footer, summary CRC and data-section CRC. Returns the problems found."""
+    problems = []
+    if len(data) < len(MAGIC) or data[: len(MAGIC)] != MAGIC:
+        raise _bad(path, "", "not an MCAP file (no MCAP magic at the start)")
+    tail = len(MAGIC) + _FOOTER.size
+    if len(data) < len(MAGIC) + tail or data[-len(MAGIC):] != MAGIC:
+        return [f"truncated: the file ends at byte {len(data)} without the MCAP footer and closing magic "
+                "(it was not completely written)"]
+    opcode, length, summary_start, summary_offset_start, summary_crc = _FOOTER.unpack(data[-tail:-len(MAGIC)])
+    if opcode != FOOTER_OPCODE or length != 20:
+        return ["corrupt: the MCAP footer record is damaged"]
+    footer_start = len(data) - tail
+    if summary_start == 0:
+        problems.append("no summary section (statistics and indexes missing)")
+    elif not len(MAGIC) < summary_start <= footer_start:
+        return [f"corrupt: footer points to summary at byte {summary_start} outside the file"]
+    elif summary_crc != 0:
+        crc = zlib.crc32(data[summary_start:footer_start])
+        crc = zlib.crc32(data[footer_start:footer_start + 1 + 8 + 16], crc)
+        if crc != summary_crc:
+            problems.append(f"corrupt: summary CRC mismatch (stored {summary_crc:#010x}, computed {crc:#010x})")
+    if summary_start:
+        de = summary_start - 13  # DataEnd record: opcode, length (8), crc (4)
+        if de > len(MAGIC) and data[de] == DATA_END_OPCODE:
+            (stored,) = struct.unpack("<I", data[de + 9:de + 13])
+            if stored != 0:
+                crc = zlib.crc32(data[:de])
+                if crc != stored:
+                    problems.append(f"corrupt: data section CRC mismatch (stored {stored:#010x}, computed {crc:#010x})")
+        else:
+            problems.append("corrupt: no DataEnd record before the summary")
+    return problems
+
+
+def _records(data: bytes, problems: list[str]):
+    """Every record of the file in order (chunk contents expanded, chunk CRCs checked); stops at damage."""
+    from mcap.stream_reader import StreamReader
+
+    reader = StreamReader(io.BytesIO(data), skip_magic=False, validate_crcs=True,
+                          record_size_limit=max(len(data), 1 << 20))
+    it = reader.records
+    n = 0
+    while True:
+        try:
+            rec = next(it)
+        except StopIteration:
+            return
+        except Exception as e:  # damaged bytes: mcap, struct, zstd/lz4 (their own types), unicode errors
+            kind = type(e).__name__
+            text = " ".join(str(e).split()) or kind
+            if kind == "EndOfFile":
+                text = "unexpected end of file"
+            problems.append(f"unreadable after record {n}: {text} ({kind})")
+            return
+        n += 1
+        yield rec
+
+
+def load_log(path, *, partial: bool = False) -> Log:
+    """Read an eqcheck MCAP log into numpy arrays and its metadata.
+
+    Every check the format allows is made: MCAP magic at both ends, footer,
+    summary and data-section CRCs, every chunk's CRC, a summary with statistics
+    and chunk indexes, and per channel the number of messages equal to the
+    statistics and to the steps the writer says it logged. A log that fails any
+    of them raises `InputError` (one line: file, what is wrong) unless
+    ``partial`` is true; then what is intact is read and ``problems`` says what
+    was not (``complete`` is False).
+    """
+    from mcap.records import Attachment, Channel, ChunkIndex, Message, Metadata, Schema, Statistics
+
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise _bad(path, "", f"cannot read the log: {e.strerror or e}") from None
+    problems = _check_envelope(path, data)
+    if problems and not partial:
+        raise _bad(path, "", problems[0] + ("" if len(problems) == 1 else f" (and {len(problems) - 1} more)"))
+
+    channels: dict[int, Channel] = {}
+    metas: list[Metadata] = []
+    attachments: list[str] = []
+    stats = None
+    chunk_indexes = 0
+    by_topic: dict[str, list] = {}
+    wanted_kinds = (JOINT_STATES, DRIFT)
+    for rec in _records(data, problems):
+        if isinstance(rec, Message):
+            ch = channels.get(rec.channel_id)
+            if ch is None:
+                problems.append(f"message on unknown channel {rec.channel_id}")
+                continue
+            lst = by_topic.setdefault(ch.topic, [])
+            lst.append((rec.sequence, rec.log_time, rec.data) if ch.topic.rsplit("/", 1)[-1] in wanted_kinds
+                       else (rec.sequence, rec.log_time, None))
+        elif isinstance(rec, Channel):
+            channels[rec.id] = rec
+            by_topic.setdefault(rec.topic, [])
+        elif isinstance(rec, Metadata):
+            metas.append(rec)
+        elif isinstance(rec, Statistics):
+            stats = rec
+        elif isinstance(rec, ChunkIndex):
+            chunk_indexes += 1
+        elif isinstance(rec, Attachment):
+            attachments.append(rec.name)
+        elif isinstance(rec, Schema):
+            pass
+    if stats is None:
+        problems.append("no statistics record (summary missing)")
+    else:
+        if stats.chunk_count and chunk_indexes != stats.chunk_count:
+            problems.append(f"{chunk_indexes} chunk indexes for {stats.chunk_count} chunks")
+        for cid, n in stats.channel_message_counts.items():
+            ch = channels.get(cid)
+            got = len(by_topic.get(ch.topic, [])) if ch else 0
+            if got != n:
+                problems.append(f"topic {ch.topic if ch else cid}: {got} messages read, statistics say {n}")
+    if problems and not partial:
+        raise _bad(path, "", problems[0] + ("" if len(problems) == 1 else f" (and {len(problems) - 1} more)"))
+
+    run_meta, case_metas = None, []
+    for m in metas:
+        try:
+            decoded = {k: json.loads(v) for k, v in m.metadata.items()}
+        except (ValueError, TypeError) as e:
+            raise _bad(path, f"metadata {m.name}", f"a value is not valid JSON: {e}") from None
+        if m.name == RUN_METADATA:
+            run_meta = decoded
+        elif m.name == CASE_METADATA:
+            case_metas.append(decoded)
+    if run_meta is None:
+        raise _bad(path, "metadata", f"not an eqcheck log: no {RUN_METADATA!r} metadata record"
+                   + (f" ({problems[0]})" if problems else ""))
+    if run_meta.get("format") != FORMAT:
+        raise _bad(path, "metadata.format", f"unsupported log format {run_meta.get('format')!r} (expected {FORMAT!r})")
+
+    cases = {}
+    for cm in case_metas:
+        runs = {}
+        for label, rmeta in (cm.get("runs") or {}).items():
+            try:
+                run = _read_run(label, rmeta, by_topic, cm)
+            except (KeyError, IndexError, TypeError, ValueError) as e:
+                msg = f"case {cm.get('name')!r}, run {label}: messages do not decode ({type(e).__name__}: {e})"
+                if not partial:
+                    raise _bad(path, "", msg) from None
+                problems.append(msg)
+                continue
+            expected = rmeta.get("steps_logged")
+            if run is None:
+                msg = f"case {cm.get('name')!r}, run {label}: no logged step is intact"
+                if not partial:
+                    raise _bad(path, "", msg)
+                problems.append(msg)
+                continue
+            if expected is not None and len(run.step) != expected:
+                msg = (f"case {cm.get('name')!r}, run {label}: {len(run.step)} of {expected} logged steps present")
+                if not partial:
+                    raise _bad(path, "", msg)
+                problems.append(msg)
+            runs[label] = run
+        cases[cm["name"]] = CaseLog(cm["name"], cm, runs)
+    counts = {t: len(v) for t, v in by_topic.items()}
+    return Log(path, run_meta, cases, counts, complete=not problems, problems=tuple(problems),
+               attachments=tuple(attachments))
+
+
+def _read_run(label: str, rmeta: dict, by_topic: dict, cm: dict) -> RunLog | None:
+    topics = rmeta.get("topics") or {}
+    js = by_topic.get(topics.get(JOINT_STATES, ""), [])
+    dr = by_topic.get(topics.get(DRIFT, ""), [])
+    nq = len(cm["joints"])
+    js = sorted(js, key=lambda r: r[0])
+    dr = sorted(dr, key=lambda r: r[0])
+    # keep the steps present on both topics (a partial log may have lost the tail of one)
+    common = sorted({r[0] for r in js} & {r[0] for r in dr})
+    keep = set(common)
+    js = [r for r in js if r[0] in keep]
+    dr = [r for r in dr if r[0] in keep]
+    n = len(common)
+    if n == 0:
+        return None
+    q = np.empty((n, nq))
+    qd = np.empty((n, nq))
+    ef = np.empty((n, nq))
+    d = np.empty((n, nq))
+    mx = np.empty((n, nq))
+    time = np.empty(n)
+    for k, (seq, _, raw) in enumerate(js):
+        joints = json.loads(raw)["joints"]
+        q[k] = _floats([j.get("position") for j in joints])
+        qd[k] = _floats([j.get("velocity") for j in joints])
+        ef[k] = _floats([j.get("effort") for j in joints])
+    for k, (seq, t_ns, raw) in enumerate(dr):
+        msg = json.loads(raw)
+        joints = msg["joints"]
+        d[k] = _floats([j.get("drift") for j in joints])
+        mx[k] = _floats([j.get("max_abs") for j in joints])
+        t = msg.get("time")
+        time[k] = t_ns * 1e-9 if t is None else t
+    return RunLog(label, np.asarray(common, dtype=np.int64), time, q, qd, ef, d, mx, rmeta)
+
+
+# --------------------------------------------------------------------------------------
+# linear analysis from the stored M and K (independent of sim/verdict.py)
+# --------------------------------------------------------------------------------------
+EPS = float(np.finfo(float).eps)
+ROUNDOFF = 100.0  # a torque computed independently of the simulator differs by ~ this x eps x torque scale
+
+
+@dataclass(frozen=True)
+class StabilityResult:
+    """Linear stability of q0 from M ddq + K dq = 0: eigenvalues mu of M^-1 K (1/s^2).
+
+    ``growth_rate`` (1/s) is the largest real part of sqrt(-mu) (a mode growing
+    like exp(growth_rate t)); 0 when no mode grows.
+    """
+
+    kind: str
+    growth_rate: float
+    eigenvalues: tuple[complex, ...]
+
+    def explain(self, duration: float | None = None, roundoff_drift: float | None = None) -> str:
+        if self.kind == "unstable":
+            lam = self.growth_rate
+            amp = ""
+            if duration:
+                x = lam * duration
+                amp = (f" - a factor e^({lam:.3g} x {duration:.3g} s) = {math.exp(x):.3g} over the run" if x < 700
+                       else " - beyond any floating-point range over the run")
+            tail = ""
+            if roundoff_drift is not None and np.isfinite(roundoff_drift):
+                tail = f"; round-off alone predicts a drift of {roundoff_drift:.3g} by the end"
+            return ("unstable equilibrium: moving away from q0, gravity and the loads push the arm further away "
+                    f"(M^-1 K has a negative eigenvalue), so any deviation is amplified like exp({lam:.3g} t){amp}. The torque applied is "
+                    "computed independently of MuJoCo's own arithmetic and so differs from the simulator's exact "
+                    "equilibrium torque by round-off (~1e-16 relative); that tiny error, and the round-off of every "
+                    "step, excites the growing mode, so the drift grows even with exact torques" + tail +
+                    ". The verdict therefore judges only the horizon before round-off could reach 0.1 x tolerance.")
+        if self.kind == "marginal":
+            return ("marginal equilibrium: no restoring stiffness along some direction (M^-1 K has a zero "
+                    "eigenvalue); a torque error makes the drift grow like t^2, round-off stays at round-off size")
+        return ("stable equilibrium: gravity (or the loads) pull the arm back; a torque error gives a bounded "
+                "oscillation about an offset pose, round-off stays at round-off size")
+
+
+def stability(M, K) -> StabilityResult:
+    """Classify the equilibrium from the joint inertia M and the stiffness K = d tau_eq / dq (nq x nq).
+
+    unstable: a mode grows (some sqrt(-mu) has a positive real part, e.g. a
+    negative eigenvalue of M^-1 K); marginal: none grows but an eigenvalue is
+    zero (relative 1e-9); stable otherwise. The thresholds are those of the
+    simulator-side verdict, so that both agree for real eigenvalues.
+    """
+    M = np.asarray(M, float)
+    K = np.asarray(K, float)
+    nq = M.shape[0] if M.ndim == 2 else 0
+    if nq == 0:
+        return StabilityResult("marginal", 0.0, ())
+    mu = np.linalg.eigvals(np.linalg.solve(M, K))
+    scale = max(float(np.max(np.abs(mu))), 1e-300)
+    lam = np.sqrt(-mu.astype(complex))  # principal branch: Re >= 0
+    grow = np.real(lam)
+    # same threshold as the verdict: Re(mu) < -1e-9 scale  <=>  Re sqrt(-mu) > sqrt(1e-9 scale) for real mu
+    unstable = grow > np.sqrt(1e-9 * scale)
+    growth = float(np.max(grow[unstable])) if np.any(unstable) else 0.0
+    if np.any(unstable):
+        kind = "unstable"
+    elif np.any(np.abs(mu) <= 1e-9 * scale) or scale <= 1e-12:
+        kind = "marginal"
+    else:
+        kind = "stable"
+    return StabilityResult(kind, growth, tuple(complex(m) for m in mu))
+
+
+def _step_matrices(M, K, h: float, integrator: str):
+    """One step of the integrator on the linear model: s' = Phi s + Gamma dtau, s = [dq; dqdot]."""
+    nq = M.shape[0]
+    Minv = np.linalg.inv(M)
+    A = np.zeros((2 * nq, 2 * nq))
+    A[:nq, nq:] = np.eye(nq)
+    A[nq:, :nq] = -Minv @ K
+    B = np.vstack([np.zeros((nq, nq)), Minv])
+    if integrator.upper() == "RK4":
+        hA = h * A
+        I = np.eye(2 * nq)
+        hA2 = hA @ hA
+        hA3 = hA2 @ hA
+        Phi = I + hA + hA2 / 2 + hA3 / 6 + hA3 @ hA / 24
+        Gam = h * (I + hA / 2 + hA2 / 6 + hA3 / 24) @ B
+        return Phi, Gam
+    # Euler, implicit, implicitfast: without damping all are semi-implicit Euler
+    # (v' = v + h a(x); x' = x + h v')
+    MK = Minv @ K
+    Phi = np.block([[np.eye(nq) - h * h * MK, h * np.eye(nq)], [-h * MK, np.eye(nq)]])
+    Gam = np.vstack([h * h * Minv, h * Minv])
+    return Phi, Gam
+
+
+def discrete_response(M, K, h: float, nstep: int, integrator: str = "Euler") -> np.ndarray:
+    """G (nstep+1 x nq x nq) with dq(k h) = G[k] dtau, from rest, for the simulator's integrator.
+
+    The linear model M ddq + K dq = dtau stepped exactly as MuJoCo steps it
+    (semi-implicit Euler, or RK4), so that the estimate from a few steps is not
+    biased by the time discretisation (Euler's first step is h^2 M^-1 dtau, not
+    h^2/2 M^-1 dtau).
+    """
+    M = np.asarray(M, float)
+    K = np.asarray(K, float)
+    nq = M.shape[0]
+    Phi, Gam = _step_matrices(M, K, h, integrator)
+    out = np.zeros((nstep + 1, nq, nq))
+    S = np.zeros((2 * nq, nq))
+    for k in range(1, nstep + 1):
+        S = Phi @ S + Gam
+        out[k] = S[:nq]
+    return out
+
+
+@dataclass(frozen=True)
+class ResidualEstimate:
+    """The constant torque error (N m | N per joint) that best explains a logged drift."""
+
+    tau: np.ndarray
+    method: str  # 'linear' (discrete linear model with K) | 'early' (dq ~ M^-1 dtau t^2 / 2)
+    samples: int  # logged samples used
+    window: float  # s: the last time used
+    fit_residual: float  # rms of drift - model over the window (rad|m)
+    note: str = ""
+
+
+def _window(run: RunLog, *, horizon: float | None, linear_limit: float, t_max: float | None) -> int:
+    """Number of leading samples usable: drift within the linear range and t within the limits."""
+    d = np.abs(run.drift)
+    ok = np.all(np.isfinite(d), axis=1) & (np.max(d, axis=1, initial=0.0) <= linear_limit)
+    if horizon is not None:
+        ok &= run.time <= horizon + 1e-12
+    if t_max is not None:
+        ok &= run.time <= t_max + 1e-12
+    bad = np.flatnonzero(~ok)
+    return int(bad[0]) if bad.size else len(ok)
+
+
+def residual_torque(case: CaseLog, run: str = "analytic", *, method: str = "linear",
+                    linear_limit: float = 1e-3) -> ResidualEstimate:
+    """Estimate the torque error dtau that produced the drift of one run of ``case``.
+
+    ``linear``: least squares of drift(t_k) = G(k) dtau over the leading samples
+    whose drift stays within ``linear_limit`` (rad|m) and, for the analytic run,
+    within the judged horizon; G is the linear model of the stored M and
+    `CaseLog.K_simulated`, stepped like the simulator's integrator
+    (`discrete_response`). ``early``: only the
+    beginning, where K does not matter yet: dq ~ M^-1 dtau t^2/2 (t (t + h)/2 for
+    Euler's steps), up to t = 0.1 / sqrt(max |mu|). Both need no MuJoCo.
+    """
+    r = case.runs.get(run)
+    if r is None:
+        raise KeyError(f"case {case.name!r} has no {run!r} run in the log")
+    M, K, h = case.M, case.K_simulated, case.timestep
+    nq = case.nq
+    horizon = case.horizon if run == "analytic" else None
+    t_max = None
+    if method == "early":
+        mu = np.linalg.eigvals(np.linalg.solve(M, K)) if nq else np.zeros(0)
+        w = float(np.sqrt(np.max(np.abs(mu)))) if mu.size else 0.0
+        t_max = 0.1 / w if w > 0 else None
+    elif method != "linear":
+        raise ValueError(f"method: expected 'linear' or 'early', got {method!r}")
+    n = _window(r, horizon=horizon, linear_limit=linear_limit, t_max=t_max)
+    sel = np.arange(1, n)  # sample 0 is q0 itself
+    if sel.size == 0 and len(r.step) > 1:
+        sel = np.array([1])  # the first step is always within the linear range of a finite error
+        note = "drift leaves the linear range within the first logged step: one sample used"
+    else:
+        note = ""
+    if sel.size == 0 or nq == 0:
+        return ResidualEstimate(np.full(nq, np.nan), method, 0, 0.0, float("nan"), "no usable samples")
+    steps = r.step[sel]
+    d = r.drift[sel]
+    if method == "linear":
+        G = discrete_response(M, K, h, int(steps.max()), case.integrator)[steps]
+    else:
+        t = steps * h
+        shape = t * (t + h) / 2 if case.integrator.upper() != "RK4" else t * t / 2
+        G = shape[:, None, None] * np.linalg.inv(M)[None]
+    A = G.reshape(-1, nq)
+    b = d.reshape(-1)
+    if not np.any(A):
+        return ResidualEstimate(np.zeros(nq), method, int(sel.size), float(r.time[sel[-1]]), 0.0, note)
+    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+    fit = float(np.sqrt(np.mean((A @ sol - b) ** 2)))
+    return ResidualEstimate(sol, method, int(sel.size), float(r.time[sel[-1]]), fit, note)
+
+
+def roundoff_drift(case: CaseLog) -> float:
+    """The drift (rad|m) a round-off torque error (ROUNDOFF x eps x torque scale) would cause by the end."""
+    nstep = int(round(case.duration / case.timestep))
+    if case.nq == 0 or nstep <= 0:
+        return 0.0
+    G = discrete_response(case.M, case.K_simulated, case.timestep, nstep, case.integrator)[-1]
+    floor = ROUNDOFF * EPS * np.maximum(case.tau_scale, 1e-300)
+    return float(np.max(np.abs(G) @ floor))
+
+
+# --------------------------------------------------------------------------------------
+# the inspect summary (data; the CLI renders it)
+# --------------------------------------------------------------------------------------
+def jsonable(x):
+    """JSON-safe: numpy to lists, non-finite floats to None."""
+    if isinstance(x, dict):
+        return {k: jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def summarize_case(case: CaseLog) -> dict:
+    """Everything `eqcheck inspect` shows for one case (SI units), JSON-ready."""
+    st = stability(case.M, case.K) if case.nq else StabilityResult("marginal", 0.0, ())
+    sim_st = case.meta.get("stability") or {}
+    agrees = (sim_st.get("kind") == st.kind
+              and abs((sim_st.get("growth_rate") or 0.0) - st.growth_rate) <= 1e-6 * max(1.0, st.growth_rate))
+    rd = roundoff_drift(case)
+    st_sim = stability(case.M, case.K_simulated) if case.nq else st
+    k_diff = float(np.max(np.abs(case.K_simulated - case.K), initial=0.0)) if case.nq else 0.0
+    out = {
+        "name": case.name,
+        "model": case.meta.get("model_file"),
+        "model_sha256": case.meta.get("model_sha256"),
+        "integrator": case.integrator,
+        "timestep": case.timestep,
+        "duration": case.duration,
+        "tolerance": case.tolerance,
+        "joints": case.joints,
+        "joint_types": case.joint_types,
+        "q0": case.q0,
+        "passed": case.passed,
+        "verdict": case.verdict,
+        "horizon": case.horizon,
+        "resolution": case.resolution,
+        "tau_eq": case.tau_eq,
+        "tau_claimed": case.tau_claimed,
+        "claimed_error": None if case.tau_claimed is None else case.tau_claimed - case.tau_eq,
+        "stability": {
+            "kind": st.kind, "growth_rate": st.growth_rate,
+            "eigenvalues": [[e.real, e.imag] for e in st.eigenvalues],
+            "simulator": sim_st.get("kind"), "simulator_growth_rate": sim_st.get("growth_rate"),
+            "agrees_with_simulator": agrees,
+            "explanation": st.explain(case.duration, rd),
+            "roundoff_drift_at_end": rd,
+            "simulated_loads": {"kind": st_sim.kind, "growth_rate": st_sim.growth_rate,
+                                "K_difference": k_diff},
+        },
+        "runs": {},
+    }
+    for label, r in case.runs.items():
+        rv = r.verdict
+        last = len(r.step) - 1
+        judged = r.time <= (rv.get("horizon") if rv.get("horizon") is not None else np.inf) + 1e-12
+        kj = int(np.flatnonzero(judged)[-1]) if np.any(judged) else 0
+        est = residual_torque(case, label)
+        early = residual_torque(case, label, method="early")
+        entry = {
+            "passed": rv.get("passed"),
+            "tau": r.tau,
+            "steps_logged": len(r.step),
+            "steps_simulated": r.meta.get("nt"),
+            "decimate": case.meta.get("decimate"),
+            "max_drift": rv.get("max_drift"),
+            "max_drift_full_run": rv.get("max_drift_full"),
+            "max_drift_per_joint": r.meta.get("max_drift_per_joint"),
+            "max_drift_per_joint_full_run": r.max_abs[last] if last >= 0 else None,
+            "max_drift_per_joint_logged_in_horizon": r.max_abs[kj] if last >= 0 else None,
+            "final_drift": r.drift[last] if last >= 0 else None,
+            "final_time": r.time[last] if last >= 0 else None,
+            "horizon": rv.get("horizon"),
+            "horizon_method": rv.get("method"),
+            "reasons": rv.get("reasons", []),
+            "residual_torque": {"tau": est.tau, "method": est.method, "samples": est.samples,
+                                "window": est.window, "fit_residual": est.fit_residual, "note": est.note},
+            "residual_torque_early": {"tau": early.tau, "samples": early.samples, "window": early.window},
+        }
+        if label == "claimed" and case.tau_claimed is not None:
+            entry["known_error"] = case.tau_claimed - case.tau_eq
+        res = case.resolution
+        if label == "analytic" and res.size == est.tau.size:
+            below = bool(np.all(np.abs(est.tau) <= np.where(np.isfinite(res), res, np.inf)))
+            entry["residual_below_resolution"] = below
+        out["runs"][label] = entry
+    return jsonable(out)
+
+
+def summarize(log: Log) -> dict:
+    """The `eqcheck inspect --json` object."""
+    return jsonable({
+        "log": str(log.path),
+        "complete": log.complete,
+        "problems": list(log.problems),
+        "meta": log.meta,
+        "channels": log.channel_counts,
+        "cases": [summarize_case(c) for c in log],
+    })

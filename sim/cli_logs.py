@@ -1,0 +1,199 @@
+"""``eqcheck inspect`` and ``eqcheck plot``: read the MCAP drift logs that ``eqcheck run`` writes.
+
+Registered by `sim.cli` (a module with ``register(subparsers)``). Both read the
+log through `analysis.drift_log` (no MuJoCo needed); a corrupt or truncated
+file is bad input: one line on stderr, exit status 2.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import textwrap
+from pathlib import Path
+
+from models.errors import InputError
+
+EXIT_OK, EXIT_INPUT = 0, 2
+
+
+def _vec(values, digits: int = 6) -> str:
+    out = []
+    for v in values if values is not None else []:
+        out.append("n/a" if v is None else f"{v:.{digits}g}")
+    return "[" + ", ".join(out) + "]"
+
+
+def _g(x, spec: str = ".4g") -> str:
+    return "n/a" if x is None else format(x, spec)
+
+
+def _units(types, revolute: str, prismatic: str) -> str:
+    return "[" + ", ".join(prismatic if t == "prismatic" else revolute for t in types) + "]"
+
+
+def _load(args):
+    from analysis.drift_log import load_log
+
+    path = Path(args.log)
+    if not path.is_file():
+        raise InputError(str(path), "", "no such log file")
+    log = load_log(path, partial=getattr(args, "partial", False))
+    if not log.complete:
+        print(f"eqcheck {args.command}: warning: {path}: damaged log, showing what is intact: "
+              + "; ".join(log.problems), file=sys.stderr)
+    return log
+
+
+def _select(log, names):
+    if not names:
+        return list(log)
+    missing = [n for n in names if n not in log.cases]
+    if missing:
+        raise InputError(str(log.path), "--case", f"no case {missing[0]!r} in the log; cases: {list(log.cases)}")
+    return [log[n] for n in names]
+
+
+def _wrap(text: str, indent: int) -> str:
+    return textwrap.fill(text, width=110, initial_indent="", subsequent_indent=" " * indent)
+
+
+def format_inspect(log, summary: dict) -> str:
+    """The text report of `eqcheck inspect` (SI units)."""
+    m = log.meta
+    sha = (m.get("scenario_sha256") or "")[:12]
+    lines = [f"log {log.path}: {len(log)} case(s) of scenario {m.get('scenario_file')} (sha256 {sha}...), "
+             f"MuJoCo {m.get('mujoco_version')}, every {m.get('decimate')} step(s) logged; "
+             + ("intact (all CRCs checked)" if log.complete else "DAMAGED: " + "; ".join(log.problems))]
+    for c in summary["cases"]:
+        types = c["joint_types"]
+        qu = _units(types, "rad", "m")
+        tu = _units(types, "N*m", "N")
+        verdict = {True: "PASS", False: "FAIL", None: "not simulated"}[c["passed"]]
+        lines.append("")
+        lines.append(f"case {c['name']}: {verdict}   model {Path(c['model'] or '?').name} (sha256 "
+                     f"{(c['model_sha256'] or '')[:12]}...), {c['integrator']}, timestep {c['timestep']:.4g} s, "
+                     f"duration {c['duration']:.4g} s, tolerance {c['tolerance']:.3g} {qu}")
+        lines.append(f"  joints        {', '.join(f'{n} ({t})' for n, t in zip(c['joints'], types))}")
+        lines.append(f"  q0            {_vec(c['q0'])} {qu}")
+        lines.append(f"  tau_eq        {_vec(c['tau_eq'])} {tu}  (analytic)")
+        if c["tau_claimed"] is not None:
+            cl = c["runs"].get("claimed", {})
+            holds = {True: "holds", False: "does NOT hold", None: "not simulated"}[cl.get("passed")]
+            lines.append(f"  tau claimed   {_vec(c['tau_claimed'])} {tu}  off by {_vec(c['claimed_error'], 4)}: {holds}")
+        lines.append(f"  resolution    {_vec(c['resolution'], 2)} {tu}  (smallest torque error per joint that this "
+                     "horizon and tolerance would catch)")
+        v = c["verdict"] or {}
+        if c["horizon"] is not None:
+            lines.append(f"  horizon       {c['horizon']:.4g} s of {c['duration']:.4g} s: {v.get('method', '')}")
+        st = c["stability"]
+        agree = "agrees with" if st["agrees_with_simulator"] else "DISAGREES with"
+        lines.append(f"  stability     {st['kind']}, growth rate {st['growth_rate']:.4g} 1/s (recomputed from the "
+                     f"stored M and K; {agree} the simulator: {st['simulator']}, "
+                     f"{_g(st['simulator_growth_rate'])} 1/s)")
+        sl = st.get("simulated_loads") or {}
+        if sl.get("K_difference"):
+            lines.append(f"                the loads as simulated (constant xfrc_applied: force at the centre of "
+                         f"mass, fixed couple) have a stiffness off K by up to {sl['K_difference']:.3g}: with it "
+                         f"{sl['kind']}, growth rate {sl['growth_rate']:.4g} 1/s (the drift follows this one)")
+        lines.append("                " + _wrap(st["explanation"], 16))
+        for reason in v.get("reasons", []):
+            lines.append(f"  reason        {reason}")
+        for label, r in c["runs"].items():
+            lines.append(f"  {label} run  {r['steps_logged']} of {r['steps_simulated']} steps logged, tau "
+                         f"{_vec(r['tau'])} {tu}")
+            lines.append(f"    max drift   {_vec(r['max_drift_per_joint'], 3)} {qu} within the judged horizon, "
+                         f"{_vec(r['max_drift_per_joint_full_run'], 3)} over the whole run")
+            lines.append(f"    final drift {_vec(r['final_drift'], 3)} {qu} at t = {_g(r['final_time'])} s")
+            res = r["residual_torque"]
+            early = r["residual_torque_early"]
+            text = (f"    residual    {_vec(res['tau'], 5)} {tu} estimated from the drift (linear model M ddq + K dq "
+                    f"= dtau, {res['samples']} samples to t = {_g(res['window'])} s; early-time t^2 fit: "
+                    f"{_vec(early['tau'], 5)})")
+            lines.append(text)
+            if label == "analytic" and "residual_below_resolution" in r:
+                lines.append("                " + ("below the resolution: consistent with exact torques"
+                                                 if r["residual_below_resolution"] else
+                                                 "ABOVE the resolution: the torques are off by about this much"))
+            if "known_error" in r:
+                lines.append(f"                the claimed torques are off by {_vec(r['known_error'], 5)} {tu}")
+            if res.get("note"):
+                lines.append(f"                ({res['note']})")
+    return "\n".join(lines)
+
+
+def cmd_inspect(args) -> int:
+    from analysis.drift_log import summarize, summarize_case, jsonable
+
+    log = _load(args)
+    cases = _select(log, args.case)
+    if args.case:
+        summary = jsonable({"log": str(log.path), "complete": log.complete, "problems": list(log.problems),
+                          "meta": log.meta, "channels": log.channel_counts,
+                          "cases": [summarize_case(c) for c in cases]})
+    else:
+        summary = summarize(log)
+    if args.json:
+        print(json.dumps(summary, indent=1, allow_nan=False))
+    else:
+        print(format_inspect(log, summary))
+    return EXIT_OK
+
+
+def _size(text: str | None):
+    if text is None:
+        return None
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise InputError("", "--size", f"expected WIDTHxHEIGHT in pixels, e.g. 1200x800, got {text!r}") from None
+    if not (50 <= w <= 20000 and 50 <= h <= 20000):
+        raise InputError("", "--size", f"width and height must be 50..20000 pixels, got {text!r}")
+    return w, h
+
+
+def cmd_plot(args) -> int:
+    from analysis.plot import plot_drift
+
+    size = _size(args.size)
+    if not 10 <= args.dpi <= 1200:
+        raise InputError("", "--dpi", f"must be 10..1200, got {args.dpi}")
+    log = _load(args)
+    cases = [c.name for c in _select(log, args.case)]
+    out = Path(args.output)
+    if out.suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise InputError(str(out), "-o", "the plot file must end in .png, .pdf or .svg")
+    if not out.parent.is_dir():
+        raise InputError(str(out), "-o", f"directory {out.parent} does not exist")
+    path = plot_drift(log, out, cases=cases, size=size, dpi=args.dpi)
+    print(f"wrote {path}: drift of {len(cases)} case(s)")
+    return EXIT_OK
+
+
+def register(sub) -> None:
+    i = sub.add_parser(
+        "inspect", help="summarise an MCAP drift log: drift, verdict, torques, stability, residual torque",
+        description="Read an MCAP log written by 'eqcheck run' (no MuJoCo needed) and print, per case: max and "
+                    "final drift per joint, the verdict, analytic and claimed torques, resolution, horizon, the "
+                    "stability class and growth rate recomputed from the stored M and K (with why an unstable "
+                    "pose drifts even with exact torques), and the residual torque estimated from the drift. "
+                    "SI units. Exit 0, or 2 if the log is missing, corrupt or truncated.")
+    i.add_argument("log", help="MCAP log file (.mcap)")
+    i.add_argument("--json", action="store_true", help="print one JSON object instead of the text report")
+    i.add_argument("--case", action="append", metavar="NAME", help="only this case (repeatable)")
+    i.add_argument("--partial", action="store_true",
+                   help="read what is intact of a damaged log instead of refusing it (a warning says what is not)")
+    i.set_defaults(func=cmd_inspect)
+
+    p = sub.add_parser(
+        "plot", help="plot the drift of every case of an MCAP log (PNG)",
+        description="Plot |q(t) - q0| per joint against simulated time, one panel per case (log scale when the "
+                    "drift spans decades), the analytic run solid and the claimed run dashed, the tolerance as a "
+                    "line and the judged horizon marked. Exit 0, or 2 on a bad or damaged log.")
+    p.add_argument("log", help="MCAP log file (.mcap)")
+    p.add_argument("-o", "--output", default="drift.png", help="image to write (.png, .pdf, .svg; default drift.png)")
+    p.add_argument("--case", action="append", metavar="NAME", help="only this case (repeatable)")
+    p.add_argument("--size", metavar="WxH", help="image size in pixels (default 1100 wide, 340 per case + 90)")
+    p.add_argument("--dpi", type=int, default=100, help="resolution, dots per inch (default 100)")
+    p.add_argument("--partial", action="store_true", help="plot what is intact of a damaged log")
+    p.set_defaults(func=cmd_plot)

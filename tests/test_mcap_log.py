@@ -1,0 +1,391 @@
+"""MCAP logs: exact round trip, a file the mcap reader validates, Foxglove shapes, atomic writing."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from analysis import drift_log as L
+from analysis.drift_log import load_log, stability
+from models.errors import InputError
+from models.scenario import load_scenario
+
+FIXTURES = Path(__file__).parent / "fixtures_logs"
+SCENARIO = FIXTURES / "scenario.toml"
+
+
+def _strict_json(data: bytes):
+    """json.loads that refuses NaN / Infinity (JSON has neither)."""
+    def bad(name):
+        raise ValueError(f"non-JSON constant {name}")
+    return json.loads(data, parse_constant=bad)
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario(SCENARIO)
+
+
+@pytest.fixture(scope="module")
+def results(scenario):
+    from sim.check import check_scenario
+
+    return check_scenario(scenario)
+
+
+@pytest.fixture(scope="module")
+def log_path(results, scenario, tmp_path_factory):
+    from sim.mcap_log import write_log
+
+    return write_log(results, scenario=scenario, log_dir=tmp_path_factory.mktemp("logs"))
+
+
+def _runs(r):
+    return [(label, run) for label, run in (("analytic", r.analytic), ("claimed", r.claimed)) if run is not None]
+
+
+# -- round trip ----------------------------------------------------------------------------------------------------
+def test_round_trip_is_exact(results, log_path):
+    log = load_log(log_path)
+    assert log.complete and not log.problems
+    assert list(log.cases) == [r.case.name for r in results]
+    for r in results:
+        c = log[r.case.name]
+        assert set(c.runs) == {label for label, _ in _runs(r)}
+        for label, run in _runs(r):
+            rl = c.runs[label]
+            nt = len(run.time)
+            assert np.array_equal(rl.step, np.arange(nt)), "every step present"
+            for name in ("time", "q", "qdot", "effort", "drift"):
+                got, want = getattr(rl, name), np.asarray(getattr(run, name))
+                assert got.shape == want.shape, name
+                assert np.array_equal(got.view(np.int64), want.view(np.int64)), f"{label} {name} not bit-exact"
+            assert np.array_equal(rl.max_abs, np.maximum.accumulate(np.abs(run.drift), axis=0))
+            assert rl.tau.tolist() == list(run.tau)
+            assert rl.verdict["passed"] == run.verdict.passed
+        # what the linear analysis needs, exactly
+        assert np.array_equal(c.M, r.M) and np.array_equal(c.K, r.K)
+        assert c.tau_eq.tolist() == list(r.tau_eq)
+        assert c.q0.tolist() == list(r.case.q)
+        assert c.joints == list(r.joints)
+        assert c.joint_types == [j.kind for j in r.arm.joints]
+        assert c.tolerance == r.case.tolerance and c.timestep == r.case.timestep
+        assert c.horizon == r.analytic.verdict.horizon
+        assert c.resolution.tolist() == list(r.analytic.verdict.resolution)
+        assert c.meta["stability"]["kind"] == r.stability.kind
+        assert c.integrator == "Euler"
+        assert c.meta["mujoco_version"] == mujoco.__version__
+        assert len(c.meta["model_sha256"]) == 64
+        if r.case.tau_claimed is not None:
+            assert c.tau_claimed.tolist() == list(r.case.tau_claimed)
+    assert log.meta["format"] == L.FORMAT
+    assert len(log.meta["scenario_sha256"]) == 64
+    assert {"scenario.toml", "arm_rr.toml", "arm_pr.toml"} <= set(log.attachments)
+
+
+def test_notebook_accessors(log_path, results):
+    log = load_log(log_path)
+    c = log["reach"]
+    r = results[1]
+    assert np.array_equal(c.time, r.analytic.time) and np.array_equal(c.drift, r.analytic.drift)
+    assert c.claimed is not None and c.claimed.passed is False
+    with pytest.raises(KeyError, match="no case"):
+        log["nope"]
+
+
+# -- the file as MCAP ----------------------------------------------------------------------------------------------
+def test_file_validates_with_the_mcap_reader(log_path, results):
+    from mcap.reader import NonSeekingReader, make_reader
+
+    with open(log_path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        assert summary.chunk_indexes, "chunk indexes present"
+        assert all(ci.compression == "zstd" for ci in summary.chunk_indexes)
+        assert all(ci.message_index_offsets for ci in summary.chunk_indexes), "message indexes present"
+        names = {s.name for s in summary.schemas.values()}
+        assert names == {"foxglove.JointStates", "foxglove.FrameTransforms", "foxglove.SceneUpdate",
+                         "eqcheck.Drift", "eqcheck.Wrenches"}
+        assert all(s.encoding == "jsonschema" for s in summary.schemas.values())
+        for s in summary.schemas.values():
+            assert json.loads(s.data)["title"] == s.name
+        assert all(ch.message_encoding == "json" for ch in summary.channels.values())
+        counts = summary.statistics.channel_message_counts
+        by_topic = {ch.topic: counts.get(cid, 0) for cid, ch in summary.channels.items()}
+        expected = {}
+        for r in results:
+            prefix = L.topic_prefix(r.case.name)
+            for label, run in _runs(r):
+                for kind in L.PER_STEP:
+                    expected[L.topic(prefix, label, kind)] = len(run.time)
+                expected[L.topic(prefix, label, L.SCENE)] = 1
+        assert by_topic == expected
+        assert summary.statistics.message_count == sum(expected.values())
+        # every message, chunk CRCs checked; times simulated, never the wall clock
+        n = 0
+        last = -1
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
+            assert message.log_time == message.publish_time
+            assert message.log_time >= last, "written in time order"
+            last = message.log_time
+            n += 1
+        assert n == sum(expected.values())
+        assert summary.statistics.message_start_time == 0
+        assert summary.statistics.message_end_time == int(round(results[0].case.duration * 1e9))
+        meta = {m.name for m in reader.iter_metadata()}
+        assert meta == {L.RUN_METADATA, L.CASE_METADATA}
+        for m in reader.iter_metadata():
+            for v in m.metadata.values():
+                _strict_json(v.encode())
+    with open(log_path, "rb") as f:  # a linear pass checks the data-section CRC too
+        assert sum(1 for _ in NonSeekingReader(f, validate_crcs=True).iter_messages(log_time_order=False)) == n
+    assert not list(log_path.parent.glob(".*partial")), "no partial file left"
+
+
+def test_messages_are_foxglove_shaped_and_timed(log_path, results):
+    from mcap.reader import make_reader
+
+    r = results[2]  # the prismatic case with a load and a moment
+    prefix = L.topic_prefix(r.case.name)
+    assert prefix == "slide_lift"
+    model = mujoco.MjModel.from_xml_string(_mjcf(r))
+    data = mujoco.MjData(model)
+    seen = {}
+    with open(log_path, "rb") as f:
+        for _, ch, msg in make_reader(f).iter_messages(topics=[L.topic(prefix, "analytic", k) for k in
+                                                             L.PER_STEP + (L.SCENE,)]):
+            body = _strict_json(msg.data)
+            kind = ch.topic.rsplit("/", 1)[-1]
+            if kind != L.SCENE:
+                ts = body["timestamp"] if "timestamp" in body else body["transforms"][0]["timestamp"]
+                assert ts["sec"] * 1_000_000_000 + ts["nsec"] == msg.log_time
+            if msg.sequence == 0 or kind == L.SCENE:
+                seen[kind] = body
+    js = seen[L.JOINT_STATES]
+    assert [j["name"] for j in js["joints"]] == list(r.joints)
+    assert set(js["joints"][0]) == {"name", "position", "velocity", "effort"}
+    assert [j["position"] for j in js["joints"]] == list(r.case.q)
+    dr = seen[L.DRIFT]
+    assert dr["time"] == 0.0 and dr["step"] == 0 and dr["within_horizon"] is True
+    assert dr["tolerance"] == r.case.tolerance
+    # frame transforms at t = 0 equal MuJoCo's body poses (quaternion x, y, z, w vs MuJoCo's w, x, y, z)
+    data.qpos[:] = r.case.q
+    mujoco.mj_kinematics(model, data)
+    tf = {t["child_frame_id"]: t for t in seen[L.TRANSFORMS]["transforms"]}
+    for i, b in enumerate(r.arm.bodies):
+        t = tf[f"{prefix}/{b.name}"]
+        assert t["parent_frame_id"] == "world"
+        p = [t["translation"][k] for k in "xyz"]
+        qx = np.array([t["rotation"][k] for k in "xyzw"])
+        np.testing.assert_allclose(p, data.xpos[i + 1], atol=1e-12)
+        mq = data.xquat[i + 1]
+        mq = np.array([mq[1], mq[2], mq[3], mq[0]])
+        assert min(np.abs(qx - mq).max(), np.abs(qx + mq).max()) < 1e-12
+    assert f"{prefix}/load0" in tf
+    # the scene: entities with every field Foxglove requires; an arrow for the force and one for the moment
+    required = {"timestamp", "frame_id", "id", "lifetime", "frame_locked", "metadata", "arrows", "cubes", "spheres",
+                "cylinders", "lines", "triangles", "texts", "models"}
+    sc = seen[L.SCENE]
+    assert set(sc) == {"deletions", "entities"}
+    for e in sc["entities"]:
+        assert required <= set(e) and e["frame_locked"] is True
+        assert e["frame_id"] in tf
+    load = next(e for e in sc["entities"] if e["id"] == "load0")
+    assert len(load["arrows"]) == 2
+    # wrenches: the xfrc_applied each load became, equal to what the check applied
+    from sim.check import prepare_case
+    from sim.model import prepare
+
+    cm = prepare(r.arm, path=r.case.model_path, timestep=r.case.timestep)
+    xfrc = prepare_case(r.case, r.arm, cm).xfrc
+    w = seen[L.WRENCHES]["loads"][0]
+    assert w["body"] == "arm" and w["mujoco_body"] == r.loads[0].body + 1
+    got = np.array(w["xfrc_applied"]["force"] + w["xfrc_applied"]["torque"])
+    assert np.array_equal(got, xfrc[r.loads[0].body + 1])
+    np.testing.assert_allclose(w["point_world"], data.xpos[r.loads[0].body + 1]
+                               + data.xmat[r.loads[0].body + 1].reshape(3, 3) @ np.array(r.loads[0].point),
+                               atol=1e-12)
+
+
+def _mjcf(r) -> str:
+    from models.mjcf import build_spec
+
+    return build_spec(r.arm).to_xml()
+
+
+# -- options and edge cases ----------------------------------------------------------------------------------------
+def test_decimation_keeps_first_and_last(results, scenario, tmp_path):
+    from sim.mcap_log import write_log
+
+    p = write_log(results, scenario=scenario, log_dir=tmp_path, decimate=7)
+    log = load_log(p)
+    for r in results:
+        for label, run in _runs(r):
+            nt = len(run.time)
+            want = sorted(set(range(0, nt, 7)) | {nt - 1})
+            rl = log[r.case.name].runs[label]
+            assert rl.step.tolist() == want
+            assert np.array_equal(rl.q, run.q[want]) and np.array_equal(rl.drift, run.drift[want])
+            full = np.maximum.accumulate(np.abs(run.drift), axis=0)
+            assert np.array_equal(rl.max_abs, full[want]), "running max covers the unlogged steps too"
+    assert log.meta["decimate"] == 7
+    with pytest.raises(ValueError, match="decimate"):
+        write_log(results, scenario=scenario, log_dir=tmp_path, decimate=0)
+
+
+def test_non_finite_values_are_null(results, scenario, tmp_path):
+    from mcap.reader import make_reader
+
+    from sim.mcap_log import write_log
+
+    r = results[0]
+    q = np.array(r.analytic.q)
+    drift = np.array(r.analytic.drift)
+    q[5:, 0] = np.nan
+    drift[5:, 0] = np.inf
+    bad = dataclasses.replace(r, analytic=dataclasses.replace(r.analytic, q=q, drift=drift))
+    p = write_log([bad], scenario=scenario, log_dir=tmp_path)
+    with open(p, "rb") as f:
+        for _, ch, msg in make_reader(f, validate_crcs=True).iter_messages():
+            _strict_json(msg.data)  # valid JSON everywhere
+    log = load_log(p)
+    rl = log[r.case.name].analytic
+    assert np.isnan(rl.q[5:, 0]).all() and np.isnan(rl.drift[5:, 0]).all()
+    assert np.array_equal(rl.q[:5], q[:5]) and np.array_equal(rl.q[:, 1], q[:, 1])
+
+
+def test_interrupted_write_leaves_no_complete_looking_file(results, scenario, tmp_path, monkeypatch):
+    from mcap.writer import Writer
+
+    from sim.mcap_log import write_log
+
+    original = Writer.add_message
+    calls = {"n": 0}
+    during = {}
+
+    def failing(self, *a, **k):
+        calls["n"] += 1
+        if calls["n"] == 500:
+            during["files"] = sorted(x.name for x in tmp_path.iterdir())
+            partial = next(tmp_path.iterdir())
+            with pytest.raises(InputError):
+                load_log(partial)  # the file being written does not read as a log
+            raise RuntimeError("simulated crash mid-write")
+        return original(self, *a, **k)
+
+    monkeypatch.setattr(Writer, "add_message", failing)
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        write_log(results, scenario=scenario, log_dir=tmp_path)
+    assert len(during["files"]) == 1
+    name = during["files"][0]
+    assert name.startswith(".") and name.endswith(".mcap.partial")
+    assert list(tmp_path.iterdir()) == [], "the partial file is removed, no .mcap appears"
+
+
+def test_two_logs_never_collide(results, scenario, tmp_path):
+    from sim.mcap_log import write_log
+
+    a = write_log(results[:1], scenario=scenario, log_dir=tmp_path, name="same.mcap")
+    b = write_log(results[:1], scenario=scenario, log_dir=tmp_path, name="same.mcap")
+    assert a != b and a.exists() and b.exists()
+    assert a.name.startswith(SCENARIO.stem) is False  # explicit name kept
+    c = write_log(results[:1], scenario=scenario, log_dir=tmp_path)
+    assert c.name.startswith("scenario-") and c.suffix == ".mcap"
+
+
+# -- damaged files ------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("cut", [0.5, 0.999, 40, -1])
+def test_truncated_log_is_input_error(log_path, tmp_path, cut):
+    data = log_path.read_bytes()
+    n = int(len(data) * cut) if isinstance(cut, float) else (cut if cut > 0 else len(data) + cut)
+    p = tmp_path / "cut.mcap"
+    p.write_bytes(data[:n])
+    with pytest.raises(InputError, match="truncated|not completely written|corrupt") as e:
+        load_log(p)
+    assert "\n" not in str(e.value) and str(p) in str(e.value)
+
+
+def test_corrupt_byte_is_input_error_and_partial_reads_the_rest(log_path, tmp_path):
+    data = bytearray(log_path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    p = tmp_path / "flip.mcap"
+    p.write_bytes(bytes(data))
+    with pytest.raises(InputError, match="CRC"):
+        load_log(p)
+    part = load_log(p, partial=True)
+    assert not part.complete and part.problems
+
+
+def test_truncated_log_partial_read_keeps_intact_chunks(results, scenario, tmp_path):
+    from sim.mcap_log import write_log
+
+    p = write_log(results, scenario=scenario, log_dir=tmp_path, chunk_size=64 * 1024)
+    data = p.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.7)])
+    log = load_log(cut, partial=True)
+    assert not log.complete
+    got = [rl for c in log for rl in c.runs.values()]
+    assert got, "something was recovered"
+    for c in log:
+        r = next(x for x in results if x.case.name == c.name)
+        for label, rl in c.runs.items():
+            run = dict(_runs(r))[label]
+            assert np.array_equal(rl.q, run.q[rl.step]), "what is read is right"
+
+
+def test_not_an_mcap_or_not_ours(tmp_path, results, scenario):
+    p = tmp_path / "x.mcap"
+    p.write_text("hello")
+    with pytest.raises(InputError, match="not an MCAP"):
+        load_log(p)
+    with pytest.raises(InputError, match="cannot read|no such"):
+        load_log(tmp_path / "missing.mcap")
+    from mcap.writer import Writer
+
+    q = tmp_path / "foreign.mcap"
+    with open(q, "wb") as f:
+        w = Writer(f)
+        w.start()
+        w.finish()
+    with pytest.raises(InputError, match="not an eqcheck log"):
+        load_log(q)
+
+
+# -- analyses from the stored M and K ------------------------------------------------------------------------------
+def test_stability_recomputed_from_log_agrees_with_simulator(log_path, results):
+    log = load_log(log_path)
+    kinds = set()
+    for r in results:
+        st = stability(log[r.case.name].M, log[r.case.name].K)
+        assert st.kind == r.stability.kind
+        assert st.growth_rate == pytest.approx(r.stability.growth_rate, rel=1e-9, abs=1e-12)
+        kinds.add(st.kind)
+    assert kinds == {"stable", "unstable"}
+    assert stability(np.eye(2), np.zeros((2, 2))).kind == "marginal"
+    assert stability(np.eye(1), -4 * np.eye(1)).growth_rate == pytest.approx(2.0)
+
+
+def test_rotation_to_foxglove_quaternion():
+    from models.transforms import quat_to_mat
+    from sim.mcap_log import _quat_from_x, _quat_xyzw
+
+    rng = np.random.default_rng(3)
+    qs = rng.normal(size=(200, 4))
+    qs[:4] = [[0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [1e-9, 1, 1, 0]]  # half turns: w ~ 0
+    qs /= np.linalg.norm(qs, axis=1, keepdims=True)
+    R = np.array([quat_to_mat(q) for q in qs])
+    got = _quat_xyzw(R)
+    want = qs[:, [1, 2, 3, 0]]
+    err = np.minimum(np.abs(got - want).max(axis=1), np.abs(got + want).max(axis=1))
+    assert err.max() < 1e-9
+    for v in ([1, 0, 0], [0, 2, 0], [-3, 0, 0], [1, -1, 2]):
+        x, y, z, w = _quat_from_x(v)
+        rot = quat_to_mat([w, x, y, z])
+        np.testing.assert_allclose(rot[:, 0], np.asarray(v) / np.linalg.norm(v), atol=1e-12)
