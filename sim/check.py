@@ -71,7 +71,10 @@ class CaseResult:
     mujoco_difference: float  # max |tau_eq - tau_mujoco| / torque scale
     tau_scale: tuple[float, ...]
     M: np.ndarray  # (nq x nq) joint-space inertia at q0 (MuJoCo)
-    K: np.ndarray  # (nq x nq) d tau_eq / dq at q0 (analytic, central differences)
+    K: np.ndarray  # (nq x nq) d tau_eq / dq at q0 (analytic, central differences), loads following their points
+    K_simulated: np.ndarray  # (nq x nq) the same for the loads as MuJoCo gets them (see `simulated_loads`)
+    load_xfrc: np.ndarray  # (nload x 6) each load's xfrc_applied row [force; torque at xipos], world axes
+    integrator: str
     stability: Stability
     analytic: Run | None
     claimed: Run | None
@@ -159,7 +162,9 @@ class _Prepared:
     tau_scale: np.ndarray
     M: np.ndarray
     K: np.ndarray
+    K_sim: np.ndarray
     xfrc: np.ndarray
+    load_xfrc: np.ndarray
     notes: list[str] = field(default_factory=list)
 
 
@@ -185,6 +190,21 @@ def torque_scale(arm: ArmModel, q: np.ndarray, loads: tuple[Load, ...], *, gravi
         J = np.asarray(point_jacobian(arm, q, body, point))  # (6 x nq), [angular; linear]
         scale += np.abs(J).T @ np.abs(w)
     return scale
+
+
+def simulated_loads(arm: ArmModel, loads: tuple[Load, ...], load_xfrc: np.ndarray) -> tuple[Load, ...]:
+    """The loads as MuJoCo gets them: each force at its body's centre of mass plus a couple fixed in world axes.
+
+    ``xfrc_applied`` is set once at q0, so away from q0 the simulated load does not
+    follow its point: at q0 the generalised force is the same, its stiffness is not.
+    The verdict's linear model uses this stiffness, because it is what the drift obeys.
+    """
+    return tuple(Load(ld.body, arm.bodies[ld.body].com, tuple(map(float, x[:3])), tuple(map(float, x[3:])))
+                 for ld, x in zip(loads, load_xfrc))
+
+
+def _integrator_name(model: mujoco.MjModel) -> str:
+    return mujoco.mjtIntegrator(int(model.opt.integrator)).name.removeprefix("mjINT_")
 
 
 def stiffness(arm: ArmModel, q: np.ndarray, loads: tuple[Load, ...], *, gravity: bool) -> np.ndarray:
@@ -220,11 +240,13 @@ def prepare_case(case: CaseSpec, arm: ArmModel, cm: CheckModel) -> _Prepared:
     M = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, M)
     xfrc = xfrc_applied(model, data, loads)
+    load_xfrc = np.array([xfrc_applied(model, data, (ld,))[ld.body + 1] for ld in loads]).reshape(len(loads), 6)
     scale = torque_scale(arm, q, loads, gravity=case.gravity)
     K = stiffness(arm, q, loads, gravity=case.gravity)
+    K_sim = stiffness(arm, q, simulated_loads(arm, loads, load_xfrc), gravity=case.gravity)
     reactions = np.concatenate([np.asarray(rec.reaction_force), np.asarray(rec.reaction_moment)], axis=-1)
     return _Prepared(case, arm, cm, model, loads, tau, np.asarray(rec.tau, float), reactions, tau_mj, scale, M, K,
-                     xfrc, list(cm.notes))
+                     K_sim, xfrc, load_xfrc, list(cm.notes))
 
 
 def controls_for(cm: CheckModel, tau: np.ndarray) -> tuple[np.ndarray, list[str]]:
@@ -338,7 +360,7 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
         q0 = np.asarray(it.case.q)
         time, q, qdot = _unpack(it.model, q0, states[k], it.case.timestep)
         if i not in responses:
-            responses[i] = linear_response(it.M, it.K, time)
+            responses[i] = linear_response(it.M, it.K_sim, time)
         drift = q - q0[None, :]
         effort = np.tile(_joint_effort(it, ctrls[k]), (len(time), 1))
         verdict = judge(time=time, drift=drift, response=responses[i], tolerance=it.case.tolerance,
@@ -374,6 +396,7 @@ def _result(it: _Prepared, stability: Stability, analytic: Run | None, claimed: 
         case=it.case, arm=it.arm, loads=it.loads, tau_eq=tuple(map(float, it.tau_eq)),
         tau_recursive=tuple(map(float, it.tau_rec)), tau_mujoco=tuple(map(float, it.tau_mujoco)),
         mujoco_difference=mujoco_difference(it), tau_scale=tuple(map(float, it.tau_scale)), M=it.M, K=it.K,
+        K_simulated=it.K_sim, load_xfrc=it.load_xfrc, integrator=_integrator_name(it.model),
         stability=stability, analytic=analytic, claimed=claimed, notes=tuple(notes), reactions=it.reactions,
     )
 
@@ -415,7 +438,7 @@ def analytic_only(scenario: Scenario) -> list[CaseResult]:
         if key not in cms:
             cms[key] = prepare(arm, path=case.model_path, timestep=case.timestep)
         it = prepare_case(case, arm, cms[key])
-        resp = linear_response(it.M, it.K, np.zeros(1))
+        resp = linear_response(it.M, it.K_sim, np.zeros(1))
         out.append(_result(it, resp.stability, None, None, it.notes))
     return out
 
