@@ -113,10 +113,10 @@ class CaseResult:
             "notes": list(self.notes),
         }
         if not simulation or self.analytic is None:
-            return d
+            return json_safe(d)
         v = self.analytic.verdict
         d.update({
-            "max_drift": v.max_drift,
+            "max_drift": _finite(v.max_drift),
             "max_drift_full_run": _finite(v.max_drift_full),
             "final_drift": list(v.final_drift),
             "tolerance": self.case.tolerance,
@@ -140,12 +140,23 @@ class CaseResult:
                 "passed": c.passed,
                 "reasons": list(c.reasons),
             }
-        return d
+        return json_safe(d)
 
 
 def _finite(x: float):
     """JSON has no NaN or Infinity: None stands for 'not finite'."""
     return float(x) if np.isfinite(x) else None
+
+
+def json_safe(obj):
+    """``obj`` with every non-finite float replaced by None (JSON has no NaN or Infinity)."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return _finite(obj)
+    return obj
 
 
 @dataclass

@@ -27,6 +27,7 @@ DISABLED = (
     mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS,
     mujoco.mjtDisableBit.mjDSBL_SPRING,
     mujoco.mjtDisableBit.mjDSBL_DAMPER,
+    mujoco.mjtDisableBit.mjDSBL_AUTORESET,  # a diverging run must show as diverged, not restart from qpos0
 )
 
 

@@ -156,7 +156,7 @@ def judge(
     the same time grid; tau_scale (nq,) the size of the torques summed in each
     joint's equilibrium (for the round-off floor).
     """
-    absd = np.abs(drift)
+    absd = np.where(np.isfinite(drift), np.abs(drift), np.inf)  # a diverged state counts as infinite drift
     nt = len(time)
     G = response.G
     floor = torque_floor(tau_scale)
@@ -189,7 +189,7 @@ def judge(
     return Verdict(
         passed=not reasons,
         max_drift=max_drift,
-        max_drift_full=float(absd.max()) if absd.size and np.all(np.isfinite(absd)) else float("inf"),
+        max_drift_full=float(absd.max()) if absd.size else 0.0,
         final_drift=tuple(float(x) for x in drift[-1]),
         horizon=horizon,
         resolution=tuple(float(x) for x in resolution),

@@ -1,0 +1,89 @@
+"""`eqcheck report`: a self-contained Markdown report (tables, drift plots, pictures) of a check run.
+
+Registered by `sim.cli` (it imports this module and calls `register`).
+"""
+
+from __future__ import annotations
+
+import shlex
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "report", help="write a Markdown report of a check run (tables, drift plots, pictures of the poses)",
+        description="Run the equilibrium check of the scenarios and write DIR/NAME (Markdown) with its images in "
+                    "DIR/img: per case the pose, the loads, tau_eq by both methods, MuJoCo's inverse dynamics, the "
+                    "claimed torques and whether they hold, drift verdicts, resolution, horizon, stability, "
+                    "singularity flags, a drift plot and a rendered picture. Tables are in the scenario's units. "
+                    "Report notes (DIR_OF_SCENARIO/notes/NAME.toml) add the stated figures and explanations. "
+                    "Exit 0 if every analytic case passes, 1 if one fails, 2 on bad input.")
+    p.add_argument("scenario", nargs="*", help="scenario files (default: the shipped scenarios: the seed report's "
+                                               "problems and the lecture's examples)")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="directory to write the report into")
+    p.add_argument("--name", default="report.md", help="file name of the report in DIR (default report.md)")
+    p.add_argument("--no-render", action="store_true", help="no pictures of the poses (no OpenGL needed)")
+    p.add_argument("--no-plots", action="store_true", help="no drift plots")
+    p.add_argument("--gl", default="egl,osmesa", metavar="LIST",
+                   help="MUJOCO_GL backends to try for the pictures, in order (default egl,osmesa)")
+    p.add_argument("--size", default="480x360", metavar="WxH", help="picture size in pixels (default 480x360)")
+    p.add_argument("--no-notes", action="store_true", help="ignore report notes files")
+    p.add_argument("--json", metavar="FILE", help="also write the results as JSON (SI units)")
+    p.add_argument("--duration", type=float, help="simulated time per case, s (overrides the scenario)")
+    p.add_argument("--timestep", type=float, help="timestep, s (overrides the scenario)")
+    p.add_argument("--tolerance", type=float, help="largest |q(t) - q0| allowed, rad or m (overrides the scenario)")
+    p.set_defaults(func=cmd_report)
+
+
+def _size(text: str) -> tuple[int, int]:
+    from sim.cli import UsageError
+
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise UsageError(f"--size: expected WIDTHxHEIGHT in pixels, got {text!r}") from None
+    if not (16 <= w <= 4096 and 16 <= h <= 4096):
+        raise UsageError(f"--size: {w}x{h} is outside 16..4096 pixels")
+    return w, h
+
+
+def command_line(scenarios, out_dir, name: str, extra=()) -> str:
+    """The command as it appears in a report (paths relative to the project root)."""
+    from sim.report import display_path
+
+    parts = ["eqcheck", "report", *[display_path(p) for p in scenarios], "-o", display_path(out_dir)]
+    if name != "report.md":
+        parts += ["--name", name]
+    parts += list(extra)
+    return " ".join(shlex.quote(x) for x in parts)
+
+
+def cmd_report(args) -> int:
+    from sim.check import check_scenario
+    from sim.cli import EXIT_FAIL, EXIT_OK, UsageError, _load, _scenarios
+    from sim.report import entries_for, write_report
+
+    if "/" in args.name or not args.name:
+        raise UsageError(f"--name: a file name, not a path, got {args.name!r}")
+    width, height = _size(args.size)
+    overrides = {"duration": args.duration, "timestep": args.timestep, "tolerance": args.tolerance}
+    paths = _scenarios(args.scenario)
+    scenarios = _load(args.scenario, overrides)
+    results = [check_scenario(sc) for sc in scenarios]
+    entries = entries_for(scenarios, results, use_notes=not args.no_notes)
+    extra = []
+    for opt in ("duration", "timestep", "tolerance"):
+        if getattr(args, opt) is not None:
+            extra += [f"--{opt}", f"{getattr(args, opt):g}"]
+    if args.no_notes:
+        extra.append("--no-notes")
+    command = command_line(paths, args.output, args.name, extra)
+    backends = () if args.no_render else tuple(b.strip() for b in args.gl.split(",") if b.strip())
+    out = write_report(entries, args.output, name=args.name, render=not args.no_render, plots=not args.no_plots,
+                       backends=backends, width=width, height=height, command=command, json_path=args.json)
+    n = sum(len(e.results) for e in entries)
+    print(f"wrote {out.markdown} ({n} cases, {len(out.images)} images; pictures: {out.render_message})")
+    if args.json:
+        print(f"wrote {out.json}")
+    failed = any(not r.passed for e in entries for r in e.results)
+    return EXIT_FAIL if failed else EXIT_OK

@@ -1,0 +1,674 @@
+"""Pictures of a holding pose: MuJoCo's offscreen renderer, load arrows, centres of mass.
+
+The parent process (the report) never touches OpenGL: `render_poses` writes one
+JSON job file and runs ``python -m sim.render JOB`` in a subprocess with
+``MUJOCO_GL`` set *before* MuJoCo is imported there (MuJoCo picks its GL
+backend at import). It tries EGL first, then OSMesa (both Mesa software
+renderers on a machine without a GPU); a backend that cannot make a context,
+crashes, or hangs is caught, and the next one is tried. When none works the
+outcome says why, and the report prints that instead of the picture. Nothing
+here can raise into the report.
+
+What a picture shows (child process, `_render_job`):
+
+* the arm at the pose, from the model's own visual geoms (the CAD file's shapes
+  or the user's MJCF), seen along the joint axes when the arm is planar (all
+  revolute axes parallel, every slider perpendicular to them), with an
+  orthographic camera, the view's "up" as close to -gravity as the view allows;
+  otherwise an oblique orthographic view;
+* every external force as an arrow (``mjGEOM_ARROW`` scene user geom) from its
+  point of application, along the force, one length scale for all forces in the
+  picture (printed in the legend);
+* every free couple as a circular arrow about its axis (a ring of capsules
+  ending in an arrowhead; counter-clockwise as seen for a moment pointing at the
+  viewer) centred on the body's centre of mass or the load's point;
+* every moving body's centre of mass as a sphere, and with gravity on its weight
+  m g as a grey arrow (so the gravity direction is in the picture);
+* labels, the gravity direction and a length scale bar, drawn over the rendered
+  image with matplotlib (Agg), which also writes the PNG.
+
+Overlays are drawn in front of the arm: orthographic projection along the view
+axis does not move a point in the image when it is shifted along that axis, so
+each overlay sits at the arm's nearest depth plus a margin.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+BACKENDS = ("egl", "osmesa")
+ROOT = Path(__file__).resolve().parent.parent
+
+
+# ======================================================================================
+# parent side: jobs and the subprocess
+# ======================================================================================
+@dataclass(frozen=True)
+class LoadMark:
+    """One load to draw, SI: ``body`` arm body index, ``point`` body frame (m), world ``force`` (N),
+    ``moment`` (N m), ``label`` (short text next to the arrow)."""
+
+    body: int
+    point: tuple[float, float, float]
+    force: tuple[float, float, float]
+    moment: tuple[float, float, float]
+    label: str = ""
+
+
+@dataclass(frozen=True)
+class PoseJob:
+    """One picture: the model file, the pose q (SI, model joint order), the loads, gravity on/off."""
+
+    out: str
+    model: str
+    q: tuple[float, ...]
+    gravity: bool
+    loads: tuple[LoadMark, ...] = ()
+    title: str = ""
+    length_unit: str = "m"  # unit of the scale bar
+    length_scale: float = 1.0  # metres per length_unit
+
+
+@dataclass
+class RenderOutcome:
+    """What happened: per output file either written (``written``) or why not (``failed``)."""
+
+    backend: str | None = None
+    renderer: str = ""
+    written: list[str] = field(default_factory=list)
+    failed: dict[str, str] = field(default_factory=dict)
+    attempts: list[str] = field(default_factory=list)
+
+    @property
+    def message(self) -> str:
+        if self.backend and self.written:
+            extra = f", {self.renderer}" if self.renderer else ""
+            return f"rendered offscreen by MuJoCo through {self.backend.upper()}{extra}"
+        if self.attempts:
+            return "no picture: no OpenGL context could be made (" + "; ".join(self.attempts) + ")"
+        return "no picture: rendering switched off"
+
+    def reason(self, out: str) -> str | None:
+        """None when ``out`` was written, else a one-line reason."""
+        if out in self.written:
+            return None
+        return self.failed.get(out) or self.message
+
+
+def render_poses(jobs: list[PoseJob], *, width: int = 480, height: int = 360, backends=BACKENDS,
+                 timeout: float = 300.0) -> RenderOutcome:
+    """Render every job in a child process, trying each GL backend in turn. Never raises.
+
+    ``backends``: MUJOCO_GL values to try, in order (``()`` = rendering off).
+    """
+    outcome = RenderOutcome()
+    if not jobs:
+        return outcome
+    try:
+        with tempfile.TemporaryDirectory(prefix="eqcheck-render-") as tmp:
+            job_file = Path(tmp) / "jobs.json"
+            job_file.write_text(json.dumps({"width": int(width), "height": int(height),
+                                            "jobs": [asdict(j) for j in jobs]}))
+            for backend in backends:
+                res, why = _run_child(job_file, backend, timeout)
+                if res is None:
+                    outcome.attempts.append(f"{backend}: {why}")
+                    continue
+                outcome.backend = backend
+                outcome.renderer = res.get("renderer", "")
+                outcome.written = [o for o in res.get("written", []) if Path(o).is_file()]
+                outcome.failed = dict(res.get("failed", {}))
+                return outcome
+    except Exception as e:  # never crash the report
+        outcome.attempts.append(f"renderer setup failed: {_one_line(e)}")
+    return outcome
+
+
+def _run_child(job_file: Path, backend: str, timeout: float):
+    env = dict(os.environ)
+    env["MUJOCO_GL"] = backend
+    if backend in ("egl", "osmesa"):
+        env["PYOPENGL_PLATFORM"] = backend
+    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    env.setdefault("MPLBACKEND", "Agg")
+    try:
+        p = subprocess.run([sys.executable, "-m", "sim.render", str(job_file)], env=env, cwd=str(ROOT),
+                           capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return None, f"timed out after {timeout:g} s"
+    except OSError as e:
+        return None, _one_line(e)
+    last = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
+    if p.returncode != 0 or not last:
+        err = [ln for ln in (p.stderr or "").splitlines() if ln.strip()]
+        why = err[-1].strip() if err else f"exit status {p.returncode}"
+        return None, why[:200]
+    try:
+        return json.loads(last[-1]), ""
+    except json.JSONDecodeError as e:
+        return None, f"unreadable child output ({e})"
+
+
+def _one_line(e: BaseException) -> str:
+    return f"{type(e).__name__}: {' '.join(str(e).split())}"[:200]
+
+
+# ======================================================================================
+# child side (MUJOCO_GL is already set in the environment)
+# ======================================================================================
+FORCE_RGBA = (0.85, 0.05, 0.05, 1.0)
+WEIGHT_RGBA = (0.35, 0.35, 0.35, 1.0)
+MOMENT_RGBA = (0.55, 0.1, 0.75, 1.0)
+COM_RGBA = (1.0, 0.8, 0.0, 1.0)
+
+
+def _child_main(job_path: str) -> int:
+    import numpy as np  # noqa: F401  (fail early and clearly if the environment is broken)
+
+    spec = json.loads(Path(job_path).read_text())
+    width, height = spec["width"], spec["height"]
+    import mujoco  # MUJOCO_GL decides the backend here
+
+    # make one GL context first: a missing backend fails here, before any job
+    global ARROW_FACTOR
+    probe = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='.01' pos='0 0 -1'/></worldbody></mujoco>")
+    r = mujoco.Renderer(probe, 200, 200)
+    renderer_name = _gl_renderer_name()
+    ARROW_FACTOR = _calibrate_arrow(r, probe)
+    r.close()
+    written, failed = [], {}
+    models: dict[str, tuple] = {}
+    for job in spec["jobs"]:
+        out = job["out"]
+        try:
+            if job["model"] not in models:
+                models[job["model"]] = _load(job["model"], width, height)
+            _render_job(job, *models[job["model"]], width=width, height=height)
+            written.append(out)
+        except Exception as e:  # one bad picture must not lose the others
+            failed[out] = _one_line(e)
+    for _, rend, _ in models.values():
+        try:
+            rend.close()
+        except Exception:
+            pass
+    print(json.dumps({"written": written, "failed": failed, "renderer": renderer_name}))
+    return 0
+
+
+ARROW_FACTOR = 1.0  # drawn length of an mjGEOM_ARROW connector / the distance asked for (measured)
+
+
+def _calibrate_arrow(rend, model) -> float:
+    """Drawn length / requested length of a connector arrow, measured in a probe picture.
+
+    MuJoCo versions differ in how long an mjGEOM_ARROW of a given connector length is
+    drawn (this one: half); measuring it keeps the arrows' lengths true to the force scale.
+    """
+    import mujoco
+    import numpy as np
+
+    try:
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        rend.update_scene(data)
+        scn = rend.scene
+        g = _next_geom(scn)
+        _init(g, mujoco.mjtGeom.mjGEOM_ARROW, (1.0, 0.0, 0.0, 1.0), emission=1.0)
+        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_ARROW, 0.03, np.zeros(3), np.array([1.0, 0.0, 0.0]))
+        for cam in scn.camera:
+            cam.pos[:] = [0.5, 0.0, 5.0]
+            cam.forward[:] = [0.0, 0.0, -1.0]
+            cam.up[:] = [0.0, 1.0, 0.0]
+            cam.orthographic = 1
+            cam.frustum_center, cam.frustum_width = 0.0, 0.75
+            cam.frustum_bottom, cam.frustum_top = -0.75, 0.75
+            cam.frustum_near, cam.frustum_far = 0.1, 10.0
+        img = rend.render().astype(int)
+        red = (img[:, :, 0] > 100) & (img[:, :, 0] > 2 * img[:, :, 1] + 20)
+        cols = np.flatnonzero(red.any(axis=0))
+        if cols.size < 2:
+            return 1.0
+        f = (cols.max() - cols.min() + 1) / img.shape[1] * 1.5
+        for exact in (0.5, 1.0):  # pixel rounding of the pointed tip: snap to the known conventions
+            if abs(f - exact) <= 0.05 * exact:
+                return exact
+        return float(f) if 0.2 < f < 3.0 else 1.0
+    except Exception:
+        return 1.0
+
+
+def _gl_renderer_name() -> str:
+    try:
+        from OpenGL import GL
+
+        name = GL.glGetString(GL.GL_RENDERER)
+        return name.decode() if isinstance(name, bytes) else str(name or "")
+    except Exception:
+        return ""
+
+
+def _load(path: str, width: int, height: int):
+    import mujoco
+
+    from models.mjcf import compile_for, load_arm
+
+    arm = load_arm(path)
+    model = compile_for(path, arm)
+    model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
+    model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    rend = mujoco.Renderer(model, height, width, max_geom=20000)
+    return model, rend, arm
+
+
+def view_frame(axes_revolute, axes_prismatic, gravity):
+    """Camera basis for a pose: (n toward the viewer, right, up), unit vectors (world).
+
+    Planar arm (all revolute axes parallel to n, sliders perpendicular to n, or only
+    sliders spanning a plane): look along -n, with up = -gravity projected on the view
+    plane (or the plane's second axis). Otherwise an oblique view.
+    """
+    import numpy as np
+
+    g = np.asarray(gravity, float)
+    up_pref = -g / np.linalg.norm(g) if np.linalg.norm(g) > 0 else np.array([0.0, 0.0, 1.0])
+    n = None
+    rev = [np.asarray(a, float) / np.linalg.norm(a) for a in axes_revolute]
+    pri = [np.asarray(a, float) / np.linalg.norm(a) for a in axes_prismatic]
+    if rev and all(np.linalg.norm(np.cross(rev[0], a)) < 1e-6 for a in rev):
+        cand = rev[0]
+        if all(abs(np.dot(cand, a)) < 1e-6 for a in pri):
+            n = cand
+    elif not rev and pri:
+        cand = None
+        for a in pri:
+            c = np.cross(pri[0], a)
+            if np.linalg.norm(c) > 1e-6:
+                cand = c / np.linalg.norm(c)
+                break
+        if cand is None:  # all sliders parallel: a plane containing them and gravity
+            c = np.cross(pri[0], up_pref)
+            cand = c / np.linalg.norm(c) if np.linalg.norm(c) > 1e-6 else _perpendicular(pri[0])
+        if all(abs(np.dot(cand, a)) < 1e-6 for a in pri):
+            n = cand
+    if n is None:  # oblique: from the front-right, above
+        up = up_pref
+        side = _perpendicular(up)
+        n = np.cos(0.6) * (np.cos(0.8) * side + np.sin(0.8) * np.cross(up, side)) + np.sin(0.6) * up
+        n = n / np.linalg.norm(n)
+    else:
+        # look from the side the revolute axes point to (positive rotations counter-clockwise)
+        n = n / np.linalg.norm(n)
+    up = up_pref - np.dot(up_pref, n) * n
+    if np.linalg.norm(up) < 1e-6:
+        up = _perpendicular(n)
+    up = up / np.linalg.norm(up)
+    right = np.cross(up, n)
+    return n, right / np.linalg.norm(right), up
+
+
+def _perpendicular(v):
+    import numpy as np
+
+    v = np.asarray(v, float)
+    t = np.array([1.0, 0.0, 0.0]) if abs(v[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    p = np.cross(v, t)
+    return p / np.linalg.norm(p)
+
+
+def _render_job(job: dict, model, rend, arm, *, width: int, height: int) -> None:
+    import mujoco
+    import numpy as np
+
+    data = mujoco.MjData(model)
+    q = np.asarray(job["q"], float)
+    if len(q) != model.nq:
+        raise ValueError(f"pose has {len(q)} values, model has nq = {model.nq}")
+    data.qpos[:] = q
+    mujoco.mj_forward(model, data)
+    nb = len(arm.bodies)
+    # joint axes in world (MuJoCo's xaxis), kinds from the arm
+    rev, pri = [], []
+    for j in range(model.njnt):
+        t = model.jnt_type[j]
+        if t == mujoco.mjtJoint.mjJNT_HINGE:
+            rev.append(data.xaxis[j].copy())
+        elif t == mujoco.mjtJoint.mjJNT_SLIDE:
+            pri.append(data.xaxis[j].copy())
+    gvec = np.asarray(arm.gravity, float)
+    n, right, up = view_frame(rev, pri, gvec)
+
+    # what to draw (world): loads, centres of mass, weights
+    loads = []
+    for ld in job["loads"]:
+        b = int(ld["body"]) + 1
+        p = data.xpos[b] + data.xmat[b].reshape(3, 3) @ np.asarray(ld["point"], float)
+        com = data.xipos[b].copy()
+        loads.append((p, np.asarray(ld["force"], float), np.asarray(ld["moment"], float), ld.get("label", ""), com))
+    moving = [i + 1 for i, b in enumerate(arm.bodies) if _moves(arm, i) and b.mass > 0]
+    coms = [(data.xipos[b].copy(), arm.bodies[b - 1].mass) for b in moving]
+    weights = [(c, m * gvec) for c, m in coms] if job["gravity"] and np.linalg.norm(gvec) > 0 else []
+
+    # extent of the arm in the view plane (geom centres +- bounding radius)
+    pts = [data.xpos[b] for b in range(1, model.nbody)] + [c for c, _ in coms] + [p for p, *_ in loads]
+    rad = []
+    for gi in range(model.ngeom):
+        if model.geom_rgba[gi, 3] == 0 or model.geom_group[gi] > 2:
+            continue
+        pts.append(data.geom_xpos[gi])
+        rad.append(float(model.geom_rbound[gi]))
+    P = np.array(pts)
+    u, v, w = P @ right, P @ up, P @ n
+    span = max(float(np.ptp(u)), float(np.ptp(v)), 1e-3)
+    # geoms: extend the box by their size along the view plane, capped (rbound of a long bar is half its length)
+    arm_lo = np.array([u.min(), v.min()])
+    arm_hi = np.array([u.max(), v.max()])
+    for gi in range(model.ngeom):
+        if model.geom_rgba[gi, 3] == 0 or model.geom_group[gi] > 2:
+            continue
+        c = data.geom_xpos[gi]
+        R = data.geom_xmat[gi].reshape(3, 3)
+        half = _geom_half_extent(model, gi, R, right, up)
+        cu, cv = c @ right, c @ up
+        arm_lo = np.minimum(arm_lo, [cu - half[0], cv - half[1]])
+        arm_hi = np.maximum(arm_hi, [cu + half[0], cv + half[1]])
+    span = max(float(np.max(arm_hi - arm_lo)), 1e-3)
+
+    fmax = max([np.linalg.norm(f) for _, f, *_ in loads] + [np.linalg.norm(f) for _, f in weights] + [0.0])
+    flen = 0.28 * span  # the largest force arrow
+    fscale = flen / fmax if fmax > 0 else 0.0  # m per N
+    arrows = []  # (from, to, rgba, label)
+    for p, f, m, label, com in loads:
+        if np.linalg.norm(f) > 0:
+            arrows.append((p, p + f * fscale, FORCE_RGBA, label))
+    for c, f in weights:
+        arrows.append((c, c + f * fscale, WEIGHT_RGBA, ""))
+    rings = []  # (centre, axis (unit), radius, rgba, label)
+    for p, f, m, label, com in loads:
+        if np.linalg.norm(m) > 0:
+            centre = com if np.linalg.norm(f) == 0 else p
+            rings.append((centre, m / np.linalg.norm(m), 0.07 * span, MOMENT_RGBA, label))
+
+    # frame: everything that is drawn
+    ext_pts = [arm_lo, arm_hi]
+    for a, b, *_ in arrows:
+        ext_pts += [np.array([a @ right, a @ up]), np.array([b @ right, b @ up])]
+    for c, ax, r, *_ in rings:
+        ext_pts += [np.array([c @ right - r, c @ up - r]), np.array([c @ right + r, c @ up + r])]
+    E = np.array(ext_pts)
+    lo, hi = E.min(axis=0), E.max(axis=0)
+    margin = 0.08 * max(float(np.max(hi - lo)), 1e-3)
+    lo, hi = lo - margin, hi + margin
+    lo[1] -= 0.10 * (hi[1] - lo[1])  # room for the legend at the bottom
+    cu, cv = (lo + hi) / 2
+    half_w, half_h = (hi - lo) / 2
+    aspect = width / height
+    if half_w / half_h > aspect:
+        half_h = half_w / aspect
+    else:
+        half_w = half_h * aspect
+    depth_front = float(w.max()) + 0.05 * span
+    depth = max(float(np.ptp(w)), span) * 4 + 1.0
+    centre = cu * right + cv * up + float(np.mean(w)) * n
+
+    def front(x):  # move a world point to the front plane (same image position)
+        return x + (depth_front - float(np.dot(x, n))) * n
+
+    rend.update_scene(data)
+    scn = rend.scene
+    width_geom = 0.012 * span
+    # backdrop: white, far behind everything
+    back = centre - (depth * 0.45) * n
+    _add_box(scn, back, right, up, n, (half_w * 3, half_h * 3, 1e-3 * span), (1.0, 1.0, 1.0, 1.0), emission=1.0)
+    for a, b, rgba, _ in arrows:
+        _add_arrow(scn, front(a), front(b), width_geom, rgba)
+    for c, ax, r, rgba, _ in rings:
+        _add_ring(scn, front(c), ax, r, width_geom * 0.5, rgba, view_n=n, right=right, up=up)
+    for c, _ in coms:
+        _add_sphere(scn, front(c) + 0.01 * span * n, 0.018 * span, COM_RGBA)
+    # camera: orthographic, looking along -n
+    pos = centre + (depth * 0.5) * n
+    for cam in scn.camera:
+        cam.pos[:] = pos
+        cam.forward[:] = -n
+        cam.up[:] = up
+        cam.orthographic = 1
+        cam.frustum_center = 0.0
+        cam.frustum_width = half_w
+        cam.frustum_bottom = -half_h
+        cam.frustum_top = half_h
+        cam.frustum_near = 0.01 * depth
+        cam.frustum_far = depth * 1.5
+    for li in range(scn.nlight):
+        if scn.lights[li].headlight:
+            scn.lights[li].pos[:] = pos
+            scn.lights[li].dir[:] = -n
+    img = rend.render().copy()
+
+    def pix(x):  # world -> pixel (column, row)
+        du, dv = float(np.dot(x, right)) - cu, float(np.dot(x, up)) - cv
+        return width / 2 + du / half_w * width / 2, height / 2 - dv / half_h * height / 2
+
+    _compose(job, img, width, height, pix=pix, arrows=arrows, rings=rings, coms=coms, weights=weights,
+             fscale=fscale, half_w=half_w, gdir=(float(gvec @ right), float(gvec @ up)), n=n)
+
+
+def _moves(arm, i: int) -> bool:
+    """True when body i (or an ancestor) has a joint."""
+    while i >= 0:
+        if arm.bodies[i].joints:
+            return True
+        i = arm.bodies[i].parent
+    return False
+
+
+def _geom_half_extent(model, gi, R, right, up):
+    """Half extents of geom gi along ``right`` and ``up`` (box exact, others by their size)."""
+    import mujoco
+    import numpy as np
+
+    t = model.geom_type[gi]
+    s = model.geom_size[gi]
+    if t == mujoco.mjtGeom.mjGEOM_BOX:
+        half = np.abs(R.T @ right) @ s, np.abs(R.T @ up) @ s
+    elif t in (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER):
+        zr, zu = abs(R[:, 2] @ right), abs(R[:, 2] @ up)
+        half = s[1] * zr + s[0], s[1] * zu + s[0]
+    elif t == mujoco.mjtGeom.mjGEOM_SPHERE:
+        half = s[0], s[0]
+    elif t == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
+        half = np.abs(R.T @ right) @ s, np.abs(R.T @ up) @ s
+    else:
+        r = float(model.geom_rbound[gi])
+        half = r, r
+    return float(half[0]), float(half[1])
+
+
+def _next_geom(scn):
+    if scn.ngeom >= scn.maxgeom:
+        raise RuntimeError("scene is full")
+    g = scn.geoms[scn.ngeom]
+    scn.ngeom += 1
+    return g
+
+
+def _init(g, gtype, rgba, emission=0.3):
+    import mujoco
+    import numpy as np
+
+    mujoco.mjv_initGeom(g, gtype, np.zeros(3), np.zeros(3), np.eye(3).reshape(-1),
+                        np.asarray(rgba, np.float32))
+    g.emission = emission
+    g.category = mujoco.mjtCatBit.mjCAT_DECOR
+
+
+def _add_arrow(scn, a, b, width, rgba, gtype=None):
+    import mujoco
+    import numpy as np
+
+    g = _next_geom(scn)
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    _init(g, gtype or mujoco.mjtGeom.mjGEOM_ARROW, rgba)
+    # ask for the length that is drawn as |b - a| (see _calibrate_arrow)
+    mujoco.mjv_connector(g, gtype or mujoco.mjtGeom.mjGEOM_ARROW, width, a, a + (b - a) / ARROW_FACTOR)
+
+
+def _add_sphere(scn, c, r, rgba):
+    import mujoco
+    import numpy as np
+
+    g = _next_geom(scn)
+    mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_SPHERE, np.array([r, r, r]), np.asarray(c, float),
+                        np.eye(3).reshape(-1), np.asarray(rgba, np.float32))
+    g.emission = 0.4
+    g.category = mujoco.mjtCatBit.mjCAT_DECOR
+
+
+def _add_box(scn, c, right, up, n, half, rgba, emission=0.0):
+    import mujoco
+    import numpy as np
+
+    g = _next_geom(scn)
+    mat = np.column_stack([right, up, n]).reshape(-1)
+    mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_BOX, np.asarray(half, float), np.asarray(c, float), mat,
+                        np.asarray(rgba, np.float32))
+    g.emission = emission
+    g.specular = 0.0
+    g.category = mujoco.mjtCatBit.mjCAT_DECOR
+
+
+def _add_ring(scn, c, axis, r, width, rgba, *, view_n, right, up):
+    """A circular arrow about ``axis`` (right-hand sense), 300 degrees, ending in an arrowhead."""
+    import mujoco
+    import numpy as np
+
+    axis = np.asarray(axis, float)
+    e1 = right - np.dot(right, axis) * axis
+    if np.linalg.norm(e1) < 1e-6:
+        e1 = up - np.dot(up, axis) * axis
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    angles = np.linspace(np.radians(30), np.radians(330), 26)
+    pts = [c + r * (np.cos(a) * e1 + np.sin(a) * e2) for a in angles]
+    for a, b in zip(pts[:-2], pts[1:-1]):
+        g = _next_geom(scn)
+        _init(g, mujoco.mjtGeom.mjGEOM_CAPSULE, rgba)
+        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_CAPSULE, width, a, b)
+    tip = c + r * (np.cos(np.radians(345)) * e1 + np.sin(np.radians(345)) * e2)
+    _add_arrow(scn, pts[-2], tip, width * 2.2, rgba)
+
+
+def _compose(job, img, width, height, *, pix, arrows, rings, coms, weights, fscale, half_w, gdir, n):
+    """Labels, gravity direction, scale bar and legend over the rendered image; writes the PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    dpi = 100
+    fig = plt.figure(figsize=(width / dpi, height / dpi), dpi=dpi)
+    ax = fig.add_axes((0, 0, 1, 1))
+    ax.imshow(img, interpolation="nearest")
+    ax.set_xlim(0, width)
+    ax.set_ylim(height, 0)
+    ax.axis("off")
+    fs = 7
+    box = dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.75)
+    for a, b, rgba, label in arrows:
+        if label:
+            x, y = pix(b)
+            ax.text(x + 4, y - 4, label, color=rgba[:3], fontsize=fs + 1, fontweight="bold", bbox=box)
+    for c, axis, r, rgba, label in rings:
+        x, y = pix(c)
+        dx = r / half_w * width / 2
+        if label:
+            ax.text(x + dx * 0.75, y - dx * 0.75, label, color=rgba[:3], fontsize=fs + 1, fontweight="bold",
+                    bbox=box)
+    for k, (c, m) in enumerate(coms):
+        x, y = pix(c)
+        ax.text(x + 5, y + 11, f"c{k + 1}", color="#806000", fontsize=fs, bbox=box)
+    # title
+    if job.get("title"):
+        ax.text(6, 6, job["title"], fontsize=fs + 1, va="top", ha="left", bbox=box)
+    # gravity direction (top right)
+    g = np.asarray(gdir, float)
+    gx, gy = width - 30, 34
+    if job["gravity"] and np.linalg.norm(g) > 1e-9:
+        d = g / np.linalg.norm(g) * 20
+        ax.annotate("", xy=(gx + d[0], gy - d[1]), xytext=(gx - d[0] * 0.2, gy + d[1] * 0.2),
+                    arrowprops=dict(arrowstyle="-|>", color="black", lw=1.5))
+        ax.text(gx - 14, gy - 4, "g", fontsize=fs + 2, style="italic", ha="right", va="center")
+    else:
+        ax.text(width - 6, 8, "gravity off", fontsize=fs, ha="right", va="top", bbox=box)
+    # scale bar (bottom left): a round length in the scenario's unit
+    unit, per = job.get("length_unit", "m"), float(job.get("length_scale", 1.0))
+    world_per_px = half_w * 2 / width
+    target = world_per_px * width * 0.22 / per
+    bar = _round_length(target)
+    px = bar * per / world_per_px
+    y0 = height - 12
+    ax.plot([8, 8 + px], [y0, y0], color="black", lw=2, solid_capstyle="butt")
+    ax.text(8 + px / 2, y0 - 4, f"{bar:g} {unit}", fontsize=fs, ha="center", va="bottom")
+    # legend (bottom right)
+    items = []
+    if any(rgba == FORCE_RGBA for _, _, rgba, _ in arrows):
+        items.append(("force on the arm", FORCE_RGBA))
+    if weights:
+        items.append(("weight m g", WEIGHT_RGBA))
+    if rings:
+        items.append(("couple (right-hand sense)", MOMENT_RGBA))
+    items.append(("centre of mass", COM_RGBA))
+    text_y = height - 8
+    for label, rgba in reversed(items):
+        ax.text(width - 8, text_y, "\u25A0 ", color=rgba[:3], fontsize=fs, ha="right", va="bottom")
+        ax.text(width - 18, text_y, label, fontsize=fs, ha="right", va="bottom")
+        text_y -= 11
+    if fscale > 0 and arrows:
+        fbar = _round_length(0.25 * half_w * 2 / fscale)
+        ax.text(8, y0 - 16, f"arrows: {fbar:g} N = {fbar * fscale / per:.3g} {unit}", fontsize=fs, ha="left",
+                va="bottom")
+    out = Path(job["out"])
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
+    _shrink_png(out)
+
+
+def _round_length(x: float) -> float:
+    import math
+
+    if not (x > 0):
+        return 1.0
+    e = math.floor(math.log10(x))
+    for m in (5, 2, 1):
+        if m * 10 ** e <= x:
+            return m * 10 ** e
+    return 10 ** e
+
+
+def _shrink_png(path: Path, colors: int = 96) -> None:
+    """Quantise to a palette (the pictures are flat colours): a few tens of kB each."""
+    try:
+        from PIL import Image
+
+        im = Image.open(path).convert("RGB")
+        im.quantize(colors=colors, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(
+            path, optimize=True)
+    except Exception:
+        pass
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 2:
+        print("usage: python -m sim.render JOBFILE.json (internal: used by sim.report)", file=sys.stderr)
+        raise SystemExit(2)
+    raise SystemExit(_child_main(sys.argv[1]))
