@@ -1,0 +1,138 @@
+"""Equilibrium checks per second: the project (rollout on every core) vs a hand-written mj_step loop.
+
+    python3 benchmarks/bench_throughput.py [--cases 32] [--duration 2] [--timestep 0.001] [--repeat 3]
+
+Each check holds the seed arm (2 joints) at a random pose within its limits, with a tip load,
+for --duration s at --timestep (default 2 s at 1 ms = 2000 steps). Timed, best of --repeat:
+
+* hand loop: per case, tau_eq_jacobian at the pose, ctrl and xfrc_applied set, then
+  ``mujoco.mj_step`` in a Python loop recording qpos, and max |q - q0| <= tolerance. The least
+  work that still is an equilibrium check;
+* project: ``sim.check.prepare_case`` for every case (both analytic methods, MuJoCo inverse
+  dynamics, inertia, stiffness) + ``run_prepared`` (one ``mujoco.rollout`` on all cores, the
+  linear-response verdict) -- what ``eqcheck run`` does;
+* project, simulation only: ``run_prepared`` on already prepared cases;
+* project + MCAP log: the same plus ``sim.mcap_log.write_log`` of every step (decimate 1), and
+  with decimate 10 -- skipped, and said so, when sim/mcap_log.py is not there.
+
+Prints checks per second and the ratios measured in this run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _arms import REPO, best_of, machine  # noqa: E402
+
+import mujoco  # noqa: E402
+
+from analysis.statics import tau_eq_jacobian  # noqa: E402
+from models.scenario import load_scenario  # noqa: E402
+from sim.check import controls_for, prepare_case, resolve_loads, run_prepared  # noqa: E402
+from sim.model import prepare  # noqa: E402
+from sim.wrenches import xfrc_applied  # noqa: E402
+
+
+def write_scenario(d: Path, ncase: int, duration: float, timestep: float) -> Path:
+    rng = np.random.default_rng(1)
+    lines = [f'model = "{REPO / "models" / "seed_arm_rr.toml"}"', "[units]", 'length = "mm"', 'angle = "deg"',
+             "[check]", f"duration = {duration}", f"timestep = {timestep}", "tolerance = 1e-6"]
+    for k in range(ncase):
+        q1, q2 = rng.uniform(0, 180), rng.uniform(-90, 90)
+        lines += ["[[case]]", f'name = "c{k}"', f"q = [{q1:.6f}, {q2:.6f}]", "[[case.load]]", 'body = "link2"',
+                  "point = [1000, 0, 0]", "force = [0.2, -1.0, 0]"]
+    p = d / "bench.toml"
+    p.write_text("\n".join(lines) + "\n")
+    return p
+
+
+def hand_loop(sc, cm) -> int:
+    """The plain loop; returns the number of cases that held."""
+    held = 0
+    model = cm.model
+    data = mujoco.MjData(model)
+    for case in sc.cases:
+        arm = sc.arm(case)
+        q0 = np.asarray(case.q)
+        loads = resolve_loads(arm, case)
+        tau = tau_eq_jacobian(arm, q0, loads)
+        mujoco.mj_resetData(model, data)
+        data.qpos[:] = q0
+        mujoco.mj_kinematics(model, data)
+        xfrc = xfrc_applied(model, data, loads)
+        ctrl, _ = controls_for(cm, tau)
+        data.ctrl[:] = ctrl
+        data.xfrc_applied[:] = xfrc
+        nstep = int(round(case.duration / case.timestep))
+        qs = np.empty((nstep, model.nq))
+        for k in range(nstep):
+            mujoco.mj_step(model, data)
+            qs[k] = data.qpos
+        held += bool(np.max(np.abs(qs - q0)) <= case.tolerance)
+    return held
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", type=int, default=32)
+    ap.add_argument("--duration", type=float, default=2.0)
+    ap.add_argument("--timestep", type=float, default=0.001)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args(argv)
+    nthread = os.cpu_count() or 1
+    print(f"{machine()}, mujoco {mujoco.__version__}, {time.strftime('%Y-%m-%d')}")
+    print(f"{args.cases} checks of the seed arm, {args.duration} s at {args.timestep * 1e3:g} ms "
+          f"({int(round(args.duration / args.timestep))} steps each), rollout threads = {nthread}, best of {args.repeat}")
+    with tempfile.TemporaryDirectory() as d:
+        d = Path(d)
+        sc = load_scenario(write_scenario(d, args.cases, args.duration, args.timestep))
+        case0 = sc.cases[0]
+        arm = sc.arm(case0)
+        cm = prepare(arm, path=case0.model_path, timestep=case0.timestep)
+
+        def project(log: int | None = None):
+            items = [prepare_case(c, arm, cm) for c in sc.cases]
+            results = run_prepared(items, nthread=nthread)
+            if log:
+                from sim.mcap_log import write_log
+
+                write_log(results, scenario=sc, log_dir=d / "logs", decimate=log)
+            return results
+
+        items = [prepare_case(c, arm, cm) for c in sc.cases]
+        res = project()
+        assert all(r.passed for r in res), [r.analytic.verdict.reasons for r in res if not r.passed]
+        assert hand_loop(sc, cm) == len(sc.cases)
+        n = len(sc.cases)
+        rows = [("hand-written mj_step loop (1 thread)", best_of(lambda: hand_loop(sc, cm), args.repeat))]
+        rows.append(("project: prepare_case + run_prepared", best_of(project, args.repeat)))
+        rows.append(("project: run_prepared only (rollout)", best_of(lambda: run_prepared(items, nthread=nthread),
+                                                                      args.repeat)))
+        rows.append(("project, rollout 1 thread", best_of(lambda: run_prepared(items, nthread=1), args.repeat)))
+        has_log = (REPO / "sim" / "mcap_log.py").is_file()
+        if has_log:
+            rows.append(("project + MCAP log (every step)", best_of(lambda: project(1), args.repeat)))
+            rows.append(("project + MCAP log (--log-every 10)", best_of(lambda: project(10), args.repeat)))
+        t_hand = rows[0][1]
+        t_proj = rows[1][1]
+        print(f"{'':42s} {'s':>8s} {'checks/s':>10s} {'vs hand loop':>13s} {'vs project':>11s}")
+        for label, t in rows:
+            print(f"{label:42s} {t:8.4f} {n / t:10.1f} {t_hand / t:12.2f}x {t_proj / t:10.2f}x")
+        if has_log:
+            for label, t in rows[4:]:
+                print(f"logging overhead, {label.split('(')[1].rstrip(')')}: {100 * (t - t_proj) / t_proj:.1f} %")
+        else:
+            print("sim/mcap_log.py not found: logging not measured")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
