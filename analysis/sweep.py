@@ -176,6 +176,9 @@ def make_spec(arm: ArmModel, ranges: dict | None = None, *, samples: int | None 
             for v in (start, stop, step):
                 if v is not None and not math.isfinite(v):
                     raise InputError(file, "--grid", f"joint {j.name!r}: values must be finite, got {v}")
+            if samples is None and step is None and stop > start:
+                raise InputError(file, "--grid", f"joint {j.name!r}: a grid range needs a step "
+                                                 f"(START:STOP:STEP), or use --samples")
             if step is not None and not step > 0:
                 raise InputError(file, "--grid", f"joint {j.name!r}: step must be > 0, got {step:.6g} {unit}")
             if stop < start:

@@ -94,6 +94,12 @@ def parse_grid(items, arm, *, angle_unit: str, length_unit: str) -> dict:
                                   f"use one of {sorted(table)}")
         f = table[unit]
         start = float(a) * f
+        joint = next(j for j in arm.joints if j.name == name)
+        lim = joint.range if joint.range is not None or prismatic else (-math.pi, math.pi)
+        lo_hi = [float(a)] + ([float(b)] if b is not None else [])
+        if lim is not None and any(v * f < lim[0] - 1e-9 or v * f > lim[1] + 1e-9 for v in lo_hi):
+            raise _fail("--grid", f"{text!r} is outside the limits of joint {name!r}: "
+                                  f"[{lim[0] / f:.6g}, {lim[1] / f:.6g}] {unit}")
         if b is None:
             out[name] = (start, start, None)
         else:

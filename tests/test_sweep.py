@@ -207,6 +207,7 @@ def test_bad_specs_raise_input_error(seed_arm):
         ({"joint1": (0, 1.0, -0.1)}, None, "step must be > 0"),
         ({"joint1": (1.0, 0.5, 0.1)}, None, "below start"),
         ({}, 0, "at least 1"),
+        ({"joint1": (0, 1.0, None)}, None, "needs a step"),
         ({"joint1": (0, 3.0, 1e-7), "joint2": (-1.5, 1.5, 1e-7)}, None, "exceeds the limit"),
     ]
     for ranges, samples, message in cases:
@@ -307,10 +308,11 @@ def test_cli_rated_arm_beyond_capacity_exits_1_and_histograms(rated, tmp_path):
 
 BAD_GRIDS = [
     (["--grid", "elbow=0:1:0.1"], "unknown joint 'elbow'"),
-    (["--grid", "joint1=0:200:10deg"], "outside its limits"),
+    (["--grid", "joint1=0:200:10deg"], "outside the limits of joint 'joint1': [0, 180] deg"),
     (["--grid", "joint1=0:90:0deg"], "step must be > 0"),
     (["--grid", "joint1=0:90:-5deg"], "step must be > 0"),
     (["--grid", "joint1=0..90"], "malformed"),
+    (["--grid", "joint1=0:90deg"], "needs a step"),
     (["--grid", "joint1=0:90:10mm"], "does not fit"),
     (["--load", "link2:1,2"], "3 or 6"),
     (["--load", "nobody:0,0,1"], "unknown body or part"),
