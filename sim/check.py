@@ -19,7 +19,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from analysis.kinematics import point_jacobian
+from analysis.kinematics import forward_kinematics, topology
 from analysis.statics import tau_eq_jacobian, tau_eq_recursive
 from analysis.wrench import Load, resolve_load
 from models.arm import ArmModel
@@ -189,18 +189,33 @@ def torque_scale(arm: ArmModel, q: np.ndarray, loads: tuple[Load, ...], *, gravi
 
     The round-off of an independently computed torque is a few eps of this sum of
     magnitudes, not of the total, which may cancel to zero (a force through a
-    joint axis, a balanced pose).
+    joint axis, a balanced pose). One forward-kinematics pass, vectorised over terms.
     """
-    scale = np.zeros(arm.nq)
+    if arm.nq == 0:
+        return np.zeros(0)
+    kin = forward_kinematics(arm, q)
+    topo = topology(arm)
     g = np.asarray(arm.gravity)
-    terms = [(ld.body, ld.point, np.concatenate([ld.moment, ld.force])) for ld in loads]
+    bodies = [ld.body for ld in loads]
+    points = [kin.point(ld.body, ld.point) for ld in loads]
+    wrenches = [np.concatenate([ld.moment, ld.force]) for ld in loads]
     if gravity:
-        terms += [(i, b.com, np.concatenate([np.zeros(3), b.mass * g])) for i, b in enumerate(arm.bodies)
-                  if b.mass > 0]
-    for body, point, w in terms:
-        J = np.asarray(point_jacobian(arm, q, body, point))  # (6 x nq), [angular; linear]
-        scale += np.abs(J).T @ np.abs(w)
-    return scale
+        for i, b in enumerate(arm.bodies):
+            if b.mass > 0:
+                bodies.append(i)
+                points.append(kin.coms[i])
+                wrenches.append(np.concatenate([np.zeros(3), b.mass * g]))
+    if not bodies:
+        return np.zeros(arm.nq)
+    p = np.asarray(points)  # (T x 3) world
+    w = np.abs(np.asarray(wrenches))  # (T x 6) [moment; force]
+    z = np.asarray(kin.joint_axes)  # (nq x 3)
+    rev = np.asarray(topo.joint_revolute)[None, :, None]
+    lin = np.where(rev, np.cross(z[None], p[:, None, :] - np.asarray(kin.joint_anchors)[None]), z[None])
+    ang = np.where(rev, z[None], 0.0)
+    mask = np.asarray(topo.ancestor_joints)[bodies]  # (T x nq)
+    per_term = (np.abs(ang) * w[:, None, :3]).sum(-1) + (np.abs(lin) * w[:, None, 3:]).sum(-1)
+    return (mask * per_term).sum(axis=0)
 
 
 def simulated_loads(arm: ArmModel, loads: tuple[Load, ...], load_xfrc: np.ndarray) -> tuple[Load, ...]:
@@ -373,7 +388,7 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
         if i not in responses:
             responses[i] = linear_response(it.M, it.K_sim, time)
         drift = q - q0[None, :]
-        effort = np.tile(_joint_effort(it, ctrls[k]), (len(time), 1))
+        effort = np.tile(joint_effort(it.cm, ctrls[k]), (len(time), 1))
         verdict = judge(time=time, drift=drift, response=responses[i], tolerance=it.case.tolerance,
                         tau_scale=it.tau_scale, extra_reasons=sats[k])
         runs[(i, label)] = Run(label, tuple(map(float, tau)), tuple(map(float, ctrls[k])), time, q, qdot, effort,
@@ -412,14 +427,23 @@ def _result(it: _Prepared, stability: Stability, analytic: Run | None, claimed: 
     )
 
 
-def _joint_effort(it: _Prepared, ctrl: np.ndarray) -> np.ndarray:
-    """Actuator effort at each joint (N m or N) for constant control (motors: state independent)."""
-    data = mujoco.MjData(it.model)
-    data.qpos[:] = it.case.q
-    data.ctrl[:] = ctrl
-    mujoco.mj_forward(it.model, data)
-    dof = [it.model.jnt_dofadr[it.model.actuator_trnid[a, 0]] for a in it.cm.drive]
-    return data.qfrc_actuator[dof].copy()
+def joint_effort(cm: CheckModel, ctrl: np.ndarray) -> np.ndarray:
+    """Actuator effort at each joint (nq,), N m or N, for constant control of the driving motors.
+
+    A motor's force does not depend on the state: gain x ctrl (clamped to
+    ``ctrlrange`` as MuJoCo does), clamped to ``forcerange``, times the gear.
+    """
+    m = cm.model
+    out = np.zeros(len(cm.drive))
+    for j, a in enumerate(cm.drive):
+        c = ctrl[a]
+        if cm.ctrl_limit[j] is not None:
+            c = min(max(c, cm.ctrl_limit[j][0]), cm.ctrl_limit[j][1])
+        f = m.actuator_gainprm[a, 0] * c
+        if cm.force_limit[j] is not None:
+            f = min(max(f, cm.force_limit[j][0]), cm.force_limit[j][1])
+        out[j] = m.actuator_gear[a, 0] * f
+    return out
 
 
 def check_scenario(scenario: Scenario, *, use_rollout: bool = True, nthread: int | None = None,

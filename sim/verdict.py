@@ -81,7 +81,7 @@ def linear_response(M: np.ndarray, K: np.ndarray, time: np.ndarray) -> Response:
     if nq and np.linalg.cond(V) < 1e8:
         W = np.linalg.solve(V, np.linalg.inv(M))
         gt = _g(mu, np.asarray(time, float))
-        G = np.real(np.einsum("ik,tk,kj->tij", V, gt, W))
+        G = np.real((V[None, :, :] * gt[:, None, :]) @ W)  # sum_k V_ik g_k(t) W_kj
     else:
         G = _stepped(M, K, time)
     re = np.real(mu)

@@ -421,3 +421,21 @@ def test_cli_exit_1_when_a_case_fails(arms):
     res = subprocess.run([sys.executable, "-m", "sim.cli", "run", str(path), "--no-log"], capture_output=True,
                          text=True, cwd=REPO)
     assert res.returncode == 1 and "saturated" in res.stdout
+
+
+def test_logged_effort_equals_mujoco_actuator_force_also_when_clamped(arms):
+    import mujoco
+
+    from sim.check import controls_for, joint_effort
+
+    text = (arms / "rr.toml").read_text().replace("rating = 1e5", "rating = 50")
+    write(arms, "weak.toml", text)
+    sc, items = prepared(scenario(arms, 'model = "weak.toml"\n[[case]]\nname = "s"\nq = [0.2, 0.2]\n'))
+    it = items[0]
+    for tau in (it.tau_eq, 0.01 * it.tau_eq):  # saturated, then within the rating
+        ctrl, _ = controls_for(it.cm, tau)
+        d = mujoco.MjData(it.model)
+        d.qpos[:] = it.case.q
+        d.ctrl[:] = ctrl
+        mujoco.mj_forward(it.model, d)
+        np.testing.assert_allclose(joint_effort(it.cm, ctrl), d.qfrc_actuator, rtol=1e-14)
