@@ -8,7 +8,7 @@ for --duration s at --timestep (default 2 s at 1 ms = 2000 steps). Timed, best o
 * hand loop: per case, tau_eq_jacobian at the pose, ctrl and xfrc_applied set, then
   ``mujoco.mj_step`` in a Python loop recording qpos, and max |q - q0| <= tolerance. The least
   work that still is an equilibrium check;
-* project: ``sim.check.prepare_case`` for every case (both analytic methods, MuJoCo inverse
+* project: ``sim.check.prepare_cases`` (batched over the cases) (both analytic methods, MuJoCo inverse
   dynamics, inertia, stiffness) + ``run_prepared`` (one ``mujoco.rollout`` on all cores, the
   linear-response verdict) -- what ``eqcheck run`` does;
 * project, simulation only: ``run_prepared`` on already prepared cases;
@@ -36,7 +36,7 @@ import mujoco  # noqa: E402
 
 from analysis.statics import tau_eq_jacobian  # noqa: E402
 from models.scenario import load_scenario  # noqa: E402
-from sim.check import controls_for, prepare_case, resolve_loads, run_prepared  # noqa: E402
+from sim.check import controls_for, prepare_cases, resolve_loads, run_prepared  # noqa: E402
 from sim.model import prepare  # noqa: E402
 from sim.wrenches import xfrc_applied  # noqa: E402
 
@@ -99,7 +99,7 @@ def main(argv=None) -> int:
         cm = prepare(arm, path=case0.model_path, timestep=case0.timestep)
 
         def project(log: int | None = None):
-            items = [prepare_case(c, arm, cm) for c in sc.cases]
+            items = prepare_cases(sc.cases, arm, cm)
             results = run_prepared(items, nthread=nthread)
             if log:
                 from sim.mcap_log import write_log
@@ -107,13 +107,13 @@ def main(argv=None) -> int:
                 write_log(results, scenario=sc, log_dir=d / "logs", decimate=log)
             return results
 
-        items = [prepare_case(c, arm, cm) for c in sc.cases]
+        items = prepare_cases(sc.cases, arm, cm)
         res = project()
         assert all(r.passed for r in res), [r.analytic.verdict.reasons for r in res if not r.passed]
         assert hand_loop(sc, cm) == len(sc.cases)
         n = len(sc.cases)
         rows = [("hand-written mj_step loop (1 thread)", best_of(lambda: hand_loop(sc, cm), args.repeat))]
-        rows.append(("project: prepare_case + run_prepared", best_of(project, args.repeat)))
+        rows.append(("project: prepare_cases + run_prepared", best_of(project, args.repeat)))
         rows.append(("project: run_prepared only (rollout)", best_of(lambda: run_prepared(items, nthread=nthread),
                                                                       args.repeat)))
         rows.append(("project, rollout 1 thread", best_of(lambda: run_prepared(items, nthread=1), args.repeat)))

@@ -21,11 +21,11 @@ import numpy as np
 
 from analysis.kinematics import forward_kinematics, topology
 from analysis.statics import tau_eq_jacobian, tau_eq_recursive
-from analysis.wrench import Load, resolve_load
+from analysis.wrench import Load, LoadBatch, resolve_load
 from models.arm import ArmModel
 from models.scenario import CaseSpec, Scenario
 from sim.model import CheckModel, prepare
-from sim.verdict import Response, Stability, Verdict, judge, linear_response
+from sim.verdict import Response, Stability, Verdict, judge, linear_response, linear_responses
 from sim.wrenches import generalized_load, xfrc_applied
 
 CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
@@ -189,33 +189,11 @@ def torque_scale(arm: ArmModel, q: np.ndarray, loads: tuple[Load, ...], *, gravi
 
     The round-off of an independently computed torque is a few eps of this sum of
     magnitudes, not of the total, which may cancel to zero (a force through a
-    joint axis, a balanced pose). One forward-kinematics pass, vectorised over terms.
+    joint axis, a balanced pose).
     """
-    if arm.nq == 0:
-        return np.zeros(0)
-    kin = forward_kinematics(arm, q)
-    topo = topology(arm)
-    g = np.asarray(arm.gravity)
-    bodies = [ld.body for ld in loads]
-    points = [kin.point(ld.body, ld.point) for ld in loads]
-    wrenches = [np.concatenate([ld.moment, ld.force]) for ld in loads]
-    if gravity:
-        for i, b in enumerate(arm.bodies):
-            if b.mass > 0:
-                bodies.append(i)
-                points.append(kin.coms[i])
-                wrenches.append(np.concatenate([np.zeros(3), b.mass * g]))
-    if not bodies:
-        return np.zeros(arm.nq)
-    p = np.asarray(points)  # (T x 3) world
-    w = np.abs(np.asarray(wrenches))  # (T x 6) [moment; force]
-    z = np.asarray(kin.joint_axes)  # (nq x 3)
-    rev = np.asarray(topo.joint_revolute)[None, :, None]
-    lin = np.where(rev, np.cross(z[None], p[:, None, :] - np.asarray(kin.joint_anchors)[None]), z[None])
-    ang = np.where(rev, z[None], 0.0)
-    mask = np.asarray(topo.ancestor_joints)[bodies]  # (T x nq)
-    per_term = (np.abs(ang) * w[:, None, :3]).sum(-1) + (np.abs(lin) * w[:, None, 3:]).sum(-1)
-    return (mask * per_term).sum(axis=0)
+    lb = LoadBatch.from_loads(loads)
+    lb = LoadBatch(bodies=lb.bodies, points=lb.points[None], forces=lb.forces[None], moments=lb.moments[None])
+    return torque_scale_batch(arm, np.asarray(q, float)[None], lb, gravity=gravity)[0]
 
 
 def simulated_loads(arm: ArmModel, loads: tuple[Load, ...], load_xfrc: np.ndarray) -> tuple[Load, ...]:
@@ -234,12 +212,10 @@ def _integrator_name(model: mujoco.MjModel) -> str:
 
 
 def stiffness(arm: ArmModel, q: np.ndarray, loads: tuple[Load, ...], *, gravity: bool) -> np.ndarray:
-    """K = d tau_eq / dq (nq x nq) by central differences of the analytic torques (batched)."""
-    n = arm.nq
-    h = 1e-6
-    Q = np.concatenate([q + h * np.eye(n), q - h * np.eye(n)])
-    T = np.asarray(tau_eq_jacobian(arm, Q, loads, gravity=gravity))
-    return ((T[:n] - T[n:]) / (2 * h)).T
+    """K = d tau_eq / dq (nq x nq) by central differences of the analytic torques."""
+    lb = LoadBatch.from_loads(loads)
+    lb = LoadBatch(bodies=lb.bodies, points=lb.points[None], forces=lb.forces[None], moments=lb.moments[None])
+    return stiffness_batch(arm, np.asarray(q, float)[None], lb, gravity=gravity)[0]
 
 
 def _model_for(cm: CheckModel, gravity: bool) -> mujoco.MjModel:
@@ -252,27 +228,107 @@ def _model_for(cm: CheckModel, gravity: bool) -> mujoco.MjModel:
 
 def prepare_case(case: CaseSpec, arm: ArmModel, cm: CheckModel) -> _Prepared:
     """Analytic torques, MuJoCo's inverse dynamics, inertia, stiffness and xfrc for one case."""
-    q = np.asarray(case.q, float)
-    loads = resolve_loads(arm, case)
-    tau = np.asarray(tau_eq_jacobian(arm, q, loads, gravity=case.gravity), float)
-    rec = tau_eq_recursive(arm, q, loads, gravity=case.gravity)
-    model = _model_for(cm, case.gravity)
-    data = mujoco.MjData(model)
-    data.qpos[:] = q
-    data.qvel[:] = 0
-    data.qacc[:] = 0
-    mujoco.mj_inverse(model, data)
-    tau_mj = data.qfrc_inverse.copy() - generalized_load(model, data, loads)
-    M = np.zeros((model.nv, model.nv))
-    mujoco.mj_fullM(model, data, M)
-    xfrc = xfrc_applied(model, data, loads)
-    load_xfrc = np.array([xfrc_applied(model, data, (ld,))[ld.body + 1] for ld in loads]).reshape(len(loads), 6)
-    scale = torque_scale(arm, q, loads, gravity=case.gravity)
-    K = stiffness(arm, q, loads, gravity=case.gravity)
-    K_sim = stiffness(arm, q, simulated_loads(arm, loads, load_xfrc), gravity=case.gravity)
-    reactions = np.concatenate([np.asarray(rec.reaction_force), np.asarray(rec.reaction_moment)], axis=-1)
-    return _Prepared(case, arm, cm, model, loads, tau, np.asarray(rec.tau, float), reactions, tau_mj, scale, M, K,
-                     K_sim, xfrc, load_xfrc, list(cm.notes))
+    return prepare_cases([case], arm, cm)[0]
+
+
+def prepare_cases(cases, arm: ArmModel, cm: CheckModel) -> list[_Prepared]:
+    """`prepare_case` for many cases of one arm, the analytic side batched (no Python loop per case).
+
+    Cases are grouped by gravity on/off and by which bodies carry loads; each group
+    makes one call of each analytic function over all its poses and loads.
+    """
+    cases = list(cases)
+    out: list[_Prepared | None] = [None] * len(cases)
+    loads_all = [resolve_loads(arm, c) for c in cases]
+    groups: dict[tuple, list[int]] = {}
+    for k, (c, loads) in enumerate(zip(cases, loads_all)):
+        groups.setdefault((c.gravity, tuple(ld.body for ld in loads)), []).append(k)
+    for (gravity, bodies), ks in groups.items():
+        n, nl = len(ks), len(bodies)
+        Q = np.array([cases[k].q for k in ks], float).reshape(n, arm.nq)
+        lb = LoadBatch(
+            bodies=np.array(bodies, int),
+            points=np.array([[ld.point for ld in loads_all[k]] for k in ks], float).reshape(n, nl, 3),
+            forces=np.array([[ld.force for ld in loads_all[k]] for k in ks], float).reshape(n, nl, 3),
+            moments=np.array([[ld.moment for ld in loads_all[k]] for k in ks], float).reshape(n, nl, 3),
+        )
+        tau = np.asarray(tau_eq_jacobian(arm, Q, lb, gravity=gravity), float).reshape(n, arm.nq)
+        rec = tau_eq_recursive(arm, Q, lb, gravity=gravity)
+        reactions = np.concatenate([np.asarray(rec.reaction_force), np.asarray(rec.reaction_moment)], axis=-1)
+        tau_rec = np.asarray(rec.tau, float).reshape(n, arm.nq)
+        model = _model_for(cm, gravity)
+        data = mujoco.MjData(model)
+        mj = []
+        for k, q in zip(ks, Q):
+            loads = loads_all[k]
+            mujoco.mj_resetData(model, data)
+            data.qpos[:] = q
+            mujoco.mj_inverse(model, data)
+            tau_mj = data.qfrc_inverse.copy() - generalized_load(model, data, loads)
+            M = np.zeros((model.nv, model.nv))
+            mujoco.mj_fullM(model, data, M)
+            xfrc = xfrc_applied(model, data, loads)
+            load_xfrc = np.array([xfrc_applied(model, data, (ld,))[ld.body + 1] for ld in loads]).reshape(nl, 6)
+            mj.append((tau_mj, M, xfrc, load_xfrc))
+        load_xfrc_all = np.array([m[3] for m in mj]).reshape(n, nl, 6)
+        coms = np.array([arm.bodies[b].com for b in bodies], float).reshape(nl, 3)
+        lb_sim = LoadBatch(bodies=lb.bodies, points=np.broadcast_to(coms, (n, nl, 3)),
+                           forces=load_xfrc_all[..., :3], moments=load_xfrc_all[..., 3:])
+        K = stiffness_batch(arm, Q, lb, gravity=gravity)
+        K_sim = stiffness_batch(arm, Q, lb_sim, gravity=gravity)
+        scale = torque_scale_batch(arm, Q, lb, gravity=gravity)
+        for i, k in enumerate(ks):
+            tau_mj, M, xfrc, load_xfrc = mj[i]
+            out[k] = _Prepared(cases[k], arm, cm, model, loads_all[k], tau[i], tau_rec[i], reactions[i], tau_mj,
+                               scale[i], M, K[i], K_sim[i], xfrc, load_xfrc, list(cm.notes))
+    return out
+
+
+def stiffness_batch(arm: ArmModel, Q: np.ndarray, loads: LoadBatch, *, gravity: bool) -> np.ndarray:
+    """K = d tau_eq / dq (n x nq x nq) at poses Q (n x nq) with per-pose loads (n x nload x 3 arrays).
+
+    Central differences of the analytic torques, all poses and steps in one call.
+    """
+    n, nq = Q.shape
+    h = 1e-6
+    steps = np.concatenate([h * np.eye(nq), -h * np.eye(nq)])  # (2nq x nq)
+    QQ = Q[:, None, :] + steps[None]  # (n x 2nq x nq)
+    lb = LoadBatch(bodies=loads.bodies, points=np.asarray(loads.points)[:, None],
+                   forces=np.asarray(loads.forces)[:, None], moments=np.asarray(loads.moments)[:, None])
+    T = np.asarray(tau_eq_jacobian(arm, QQ, lb, gravity=gravity)).reshape(n, 2 * nq, nq)
+    return np.swapaxes((T[:, :nq] - T[:, nq:]) / (2 * h), 1, 2)
+
+
+def torque_scale_batch(arm: ArmModel, Q: np.ndarray, loads: LoadBatch, *, gravity: bool) -> np.ndarray:
+    """`torque_scale` (n x nq) at poses Q (n x nq) with per-pose loads, vectorised over poses and terms."""
+    n, nq = Q.shape
+    if nq == 0:
+        return np.zeros((n, 0))
+    kin = forward_kinematics(arm, Q)
+    topo = topology(arm)
+    bodies = [int(b) for b in loads.bodies]
+    points = [kin.point(b, np.asarray(loads.points)[:, t]) for t, b in enumerate(bodies)]  # each (n x 3)
+    wrenches = [np.concatenate([np.asarray(loads.moments)[:, t], np.asarray(loads.forces)[:, t]], axis=-1)
+                for t in range(len(bodies))]
+    if gravity:
+        g = np.asarray(arm.gravity)
+        for i, b in enumerate(arm.bodies):
+            if b.mass > 0:
+                bodies.append(i)
+                points.append(np.asarray(kin.coms)[:, i])
+                wrenches.append(np.broadcast_to(np.concatenate([np.zeros(3), b.mass * g]), (n, 6)))
+    if not bodies:
+        return np.zeros((n, nq))
+    p = np.stack(points, axis=1)  # (n x T x 3) world
+    w = np.abs(np.stack(wrenches, axis=1))  # (n x T x 6) [moment; force]
+    z = np.asarray(kin.joint_axes)[:, None]  # (n x 1 x nq x 3)
+    a = np.asarray(kin.joint_anchors)[:, None]
+    rev = np.asarray(topo.joint_revolute)[None, None, :, None]
+    lin = np.where(rev, np.cross(z, p[:, :, None, :] - a), z)  # (n x T x nq x 3)
+    ang = np.where(rev, z, 0.0)
+    per_term = (np.abs(ang) * w[:, :, None, :3]).sum(-1) + (np.abs(lin) * w[:, :, None, 3:]).sum(-1)
+    mask = np.asarray(topo.ancestor_joints)[bodies]  # (T x nq)
+    return (mask[None] * per_term).sum(axis=1)
 
 
 def controls_for(cm: CheckModel, tau: np.ndarray) -> tuple[np.ndarray, list[str]]:
@@ -380,13 +436,11 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
             for k, m, q0, c, x in zip(ks, models, q0s, cs, xf):
                 states[k] = simulate_steps(m, q0, c, x, nstep)
     runs: dict[tuple[int, str], Run] = {}
-    responses: dict[int, Response] = {}
+    responses = _responses(items)
     for k, (i, label, tau) in enumerate(jobs):
         it = items[i]
         q0 = np.asarray(it.case.q)
         time, q, qdot = _unpack(it.model, q0, states[k], it.case.timestep)
-        if i not in responses:
-            responses[i] = linear_response(it.M, it.K_sim, time)
         drift = q - q0[None, :]
         effort = np.tile(joint_effort(it.cm, ctrls[k]), (len(time), 1))
         verdict = judge(time=time, drift=drift, response=responses[i], tolerance=it.case.tolerance,
@@ -407,6 +461,23 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
                          "cannot hold a wrong torque")
         results.append(_result(it, responses[i].stability, runs[(i, "analytic")], runs.get((i, "claimed")), notes))
     return results
+
+
+def _responses(items: list[_Prepared]) -> dict[int, Response]:
+    """The linear drift response of every case, batched over cases with the same size and time grid."""
+    groups: dict[tuple, list[int]] = {}
+    for i, it in enumerate(items):
+        nstep = max(1, int(round(it.case.duration / it.case.timestep)))
+        groups.setdefault((it.arm.nq, nstep, it.case.timestep), []).append(i)
+    out: dict[int, Response] = {}
+    for (nq, nstep, h), idx in groups.items():
+        time = np.arange(nstep + 1) * h
+        for k in range(0, len(idx), 256):  # bounded memory: G is (n x nt x nq x nq)
+            chunk = idx[k:k + 256]
+            rs = linear_responses(np.array([items[i].M for i in chunk]), np.array([items[i].K_sim for i in chunk]),
+                                  time)
+            out.update(zip(chunk, rs))
+    return out
 
 
 def mujoco_difference(it: _Prepared) -> float:
@@ -449,30 +520,34 @@ def joint_effort(cm: CheckModel, ctrl: np.ndarray) -> np.ndarray:
 def check_scenario(scenario: Scenario, *, use_rollout: bool = True, nthread: int | None = None,
                    progress=None) -> list[CaseResult]:
     """Run every case of a scenario. ``progress(n_done, n_total)`` is called while preparing."""
-    cms: dict[tuple, CheckModel] = {}
-    items = []
-    n = len(scenario.cases)
-    for k, case in enumerate(scenario.cases):
-        arm = scenario.arm(case)
-        key = (case.model_path, case.timestep)
-        if key not in cms:
-            cms[key] = prepare(arm, path=case.model_path, timestep=case.timestep)
-        items.append(prepare_case(case, arm, cms[key]))
-        if progress:
-            progress(k + 1, n)
+    items = _prepare_all(scenario, progress)
     return run_prepared(items, use_rollout=use_rollout, nthread=nthread)
+
+
+def _prepare_all(scenario: Scenario, progress=None) -> list[_Prepared]:
+    """Prepare every case, batched per (model, timestep), in scenario order."""
+    groups: dict[tuple, list[int]] = {}
+    for k, case in enumerate(scenario.cases):
+        groups.setdefault((case.model_path, case.timestep), []).append(k)
+    items: list[_Prepared | None] = [None] * len(scenario.cases)
+    done = 0
+    for (path, timestep), ks in groups.items():
+        arm = scenario.arm(scenario.cases[ks[0]])
+        cm = prepare(arm, path=path, timestep=timestep)
+        for k in range(0, len(ks), 4096):  # bounded memory per batch
+            chunk = ks[k:k + 4096]
+            for i, it in zip(chunk, prepare_cases([scenario.cases[i] for i in chunk], arm, cm)):
+                items[i] = it
+            done += len(chunk)
+            if progress:
+                progress(done, len(scenario.cases))
+    return items
 
 
 def analytic_only(scenario: Scenario) -> list[CaseResult]:
     """The `torques` subcommand: both methods and MuJoCo's inverse dynamics, no simulation."""
-    cms: dict[tuple, CheckModel] = {}
     out = []
-    for case in scenario.cases:
-        arm = scenario.arm(case)
-        key = (case.model_path, case.timestep)
-        if key not in cms:
-            cms[key] = prepare(arm, path=case.model_path, timestep=case.timestep)
-        it = prepare_case(case, arm, cms[key])
+    for it in _prepare_all(scenario):
         resp = linear_response(it.M, it.K_sim, np.zeros(1))
         out.append(_result(it, resp.stability, None, None, it.notes))
     return out

@@ -72,18 +72,46 @@ def _g(mu: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def linear_response(M: np.ndarray, K: np.ndarray, time: np.ndarray) -> Response:
     """G(t) for M ddq + K dq = dtau from rest. M, K: (nq x nq); time: (nt,) s."""
-    M = np.asarray(M, float)
-    K = np.asarray(K, float)
-    nq = M.shape[0]
-    A = np.linalg.solve(M, K)
-    mu, V = np.linalg.eig(A)
-    scale = max(float(np.max(np.abs(mu))), 1e-300) if nq else 1.0
-    if nq and np.linalg.cond(V) < 1e8:
-        W = np.linalg.solve(V, np.linalg.inv(M))
-        gt = _g(mu, np.asarray(time, float))
-        G = np.real((V[None, :, :] * gt[:, None, :]) @ W)  # sum_k V_ik g_k(t) W_kj
-    else:
-        G = _stepped(M, K, time)
+    return linear_responses(np.asarray(M, float)[None], np.asarray(K, float)[None], time)[0]
+
+
+def linear_responses(Ms: np.ndarray, Ks: np.ndarray, time: np.ndarray) -> list[Response]:
+    """`linear_response` for a stack of cases on one time grid. Ms, Ks: (n x nq x nq)."""
+    Ms = np.asarray(Ms, float)
+    Ks = np.asarray(Ks, float)
+    time = np.asarray(time, float)
+    n, nq = Ms.shape[0], Ms.shape[-1]
+    if nq == 0:
+        return [Response(time, np.zeros((len(time), 0, 0)), Stability("marginal", 0.0, ())) for _ in range(n)]
+    A = np.linalg.solve(Ms, Ks)
+    mu, V = np.linalg.eig(A)  # (n x nq), (n x nq x nq)
+    good = np.linalg.cond(V) < 1e8
+    out = []
+    if np.any(good):
+        Vg, mug = V[good], mu[good]
+        W = np.linalg.solve(Vg, np.linalg.inv(Ms[good]).astype(Vg.dtype))
+        if np.iscomplexobj(Vg) and np.all(np.abs(np.imag(mug)) == 0) and np.all(np.imag(Vg) == 0):
+            Vg, W, mug = np.real(Vg), np.real(W), np.real(mug)
+        gt = np.stack([_g(m, time) for m in mug])  # (ng x nt x nq)
+        if not np.iscomplexobj(Vg):
+            gt = np.real(gt)
+        # G_ij(t) = sum_k g_k(t) V_ik W_kj: one matrix product per case over the whole time grid
+        B = (np.swapaxes(Vg, 1, 2)[:, :, :, None] * W[:, :, None, :]).reshape(len(mug), nq, nq * nq)
+        G_good = np.real(gt @ B).reshape(len(mug), len(time), nq, nq)
+    k = 0
+    for i in range(n):
+        if good[i]:
+            G = G_good[k]
+            k += 1
+        else:
+            G = _stepped(Ms[i], Ks[i], time)
+        out.append(Response(time, G, _classify(mu[i])))
+    return out
+
+
+def _classify(mu: np.ndarray) -> Stability:
+    """Stable / marginal / unstable from the eigenvalues of M^-1 K (1/s^2)."""
+    scale = max(float(np.max(np.abs(mu))), 1e-300) if mu.size else 1.0
     re = np.real(mu)
     unstable = re < -1e-9 * scale
     growth = float(np.sqrt(np.max(-re[unstable]))) if np.any(unstable) else 0.0
@@ -93,7 +121,7 @@ def linear_response(M: np.ndarray, K: np.ndarray, time: np.ndarray) -> Response:
         kind = "marginal"
     else:
         kind = "stable"
-    return Response(np.asarray(time, float), G, Stability(kind, growth, tuple(complex(m) for m in mu)))
+    return Stability(kind, growth, tuple(complex(m) for m in mu))
 
 
 def _stepped(M, K, time) -> np.ndarray:
