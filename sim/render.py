@@ -102,7 +102,7 @@ class RenderOutcome:
 
 
 def render_poses(jobs: list[PoseJob], *, width: int = 480, height: int = 360, backends=BACKENDS,
-                 timeout: float = 300.0) -> RenderOutcome:
+                 timeout: float = 120.0) -> RenderOutcome:
     """Render every job in a child process, trying each GL backend in turn. Never raises.
 
     ``backends``: MUJOCO_GL values to try, in order (``()`` = rendering off).
@@ -394,7 +394,7 @@ def _render_job(job: dict, model, rend, arm, *, width: int, height: int) -> None
     for p, f, m, label, com in loads:
         if np.linalg.norm(m) > 0:
             centre = com if np.linalg.norm(f) == 0 else p
-            rings.append((centre, m / np.linalg.norm(m), 0.07 * span, MOMENT_RGBA, label))
+            rings.append((centre, m / np.linalg.norm(m), 0.085 * span, MOMENT_RGBA, label))
 
     # frame: everything that is drawn
     ext_pts = [arm_lo, arm_hi]
@@ -406,7 +406,9 @@ def _render_job(job: dict, model, rend, arm, *, width: int, height: int) -> None
     lo, hi = E.min(axis=0), E.max(axis=0)
     margin = 0.08 * max(float(np.max(hi - lo)), 1e-3)
     lo, hi = lo - margin, hi + margin
-    lo[1] -= 0.10 * (hi[1] - lo[1])  # room for the legend at the bottom
+    height_span = hi[1] - lo[1]
+    lo[1] -= 0.14 * height_span  # room for the legend and the scale bar at the bottom
+    hi[1] += 0.12 * height_span  # room for the title and the gravity direction at the top
     cu, cv = (lo + hi) / 2
     half_w, half_h = (hi - lo) / 2
     aspect = width / height
@@ -414,6 +416,14 @@ def _render_job(job: dict, model, rend, arm, *, width: int, height: int) -> None
         half_h = half_w / aspect
     else:
         half_w = half_h * aspect
+    # the bands must stay at least ~40 px high whatever the aspect correction did
+    band = 42 / height * 2 * half_h
+    need_hi, need_lo = float(E[:, 1].max()) + margin + band, float(E[:, 1].min()) - margin - band
+    if cv + half_h < need_hi or cv - half_h > need_lo:
+        half_h = max(half_h, (need_hi - need_lo) / 2)
+        cv = (need_hi + need_lo) / 2
+        half_w = max(half_w, half_h * aspect)
+        half_h = half_w / aspect
     depth_front = float(w.max()) + 0.05 * span
     depth = max(float(np.ptp(w)), span) * 4 + 1.0
     centre = cu * right + cv * up + float(np.mean(w)) * n
@@ -430,9 +440,9 @@ def _render_job(job: dict, model, rend, arm, *, width: int, height: int) -> None
     for a, b, rgba, _ in arrows:
         _add_arrow(scn, front(a), front(b), width_geom, rgba)
     for c, ax, r, rgba, _ in rings:
-        _add_ring(scn, front(c), ax, r, width_geom * 0.5, rgba, view_n=n, right=right, up=up)
+        _add_ring(scn, front(c), ax, r, width_geom * 0.8, rgba, view_n=n, right=right, up=up)
     for c, _ in coms:
-        _add_sphere(scn, front(c) + 0.01 * span * n, 0.018 * span, COM_RGBA)
+        _add_sphere(scn, front(c) + 0.01 * span * n, 0.022 * span, COM_RGBA)
     # camera: orthographic, looking along -n
     pos = centre + (depth * 0.5) * n
     for cam in scn.camera:
@@ -556,14 +566,15 @@ def _add_ring(scn, c, axis, r, width, rgba, *, view_n, right, up):
         e1 = up - np.dot(up, axis) * axis
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(axis, e1)
-    angles = np.linspace(np.radians(30), np.radians(330), 26)
+    angles = np.linspace(np.radians(20), np.radians(312), 26)
     pts = [c + r * (np.cos(a) * e1 + np.sin(a) * e2) for a in angles]
     for a, b in zip(pts[:-2], pts[1:-1]):
         g = _next_geom(scn)
         _init(g, mujoco.mjtGeom.mjGEOM_CAPSULE, rgba)
         mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_CAPSULE, width, a, b)
-    tip = c + r * (np.cos(np.radians(345)) * e1 + np.sin(np.radians(345)) * e2)
-    _add_arrow(scn, pts[-2], tip, width * 2.2, rgba)
+    start = c + r * (np.cos(np.radians(310)) * e1 + np.sin(np.radians(310)) * e2)
+    tip = c + r * (np.cos(np.radians(358)) * e1 + np.sin(np.radians(358)) * e2)
+    _add_arrow(scn, start, tip, width * 3.5, rgba)
 
 
 def _compose(job, img, width, height, *, pix, arrows, rings, coms, weights, fscale, half_w, gdir, n):
@@ -585,28 +596,31 @@ def _compose(job, img, width, height, *, pix, arrows, rings, coms, weights, fsca
     box = dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.75)
     for a, b, rgba, label in arrows:
         if label:
-            x, y = pix(b)
-            ax.text(x + 4, y - 4, label, color=rgba[:3], fontsize=fs + 1, fontweight="bold", bbox=box)
+            (xa, ya), (x, y) = pix(a), pix(b)
+            d = np.array([x - xa, y - ya])
+            d = d / np.linalg.norm(d) if np.linalg.norm(d) > 0 else np.array([1.0, 0.0])
+            ax.text(x + 11 * d[0], y + 9 * d[1], label, color=rgba[:3], fontsize=fs + 1, fontweight="bold",
+                    ha="center", va="center", bbox=box)
     for c, axis, r, rgba, label in rings:
         x, y = pix(c)
         dx = r / half_w * width / 2
         if label:
-            ax.text(x + dx * 0.75, y - dx * 0.75, label, color=rgba[:3], fontsize=fs + 1, fontweight="bold",
-                    bbox=box)
+            ax.text(x - dx * 0.85, y - dx * 0.85, label, color=rgba[:3], fontsize=fs + 1, fontweight="bold",
+                    ha="right", va="bottom", bbox=box)
     for k, (c, m) in enumerate(coms):
         x, y = pix(c)
         ax.text(x + 5, y + 11, f"c{k + 1}", color="#806000", fontsize=fs, bbox=box)
     # title
     if job.get("title"):
         ax.text(6, 6, job["title"], fontsize=fs + 1, va="top", ha="left", bbox=box)
-    # gravity direction (top right)
+    # gravity direction (top right, in the title band)
     g = np.asarray(gdir, float)
-    gx, gy = width - 30, 34
+    gx, gy = width - 22, 20
     if job["gravity"] and np.linalg.norm(g) > 1e-9:
-        d = g / np.linalg.norm(g) * 20
-        ax.annotate("", xy=(gx + d[0], gy - d[1]), xytext=(gx - d[0] * 0.2, gy + d[1] * 0.2),
+        d = g / np.linalg.norm(g) * 13
+        ax.annotate("", xy=(gx + d[0], gy - d[1]), xytext=(gx - d[0], gy + d[1]),
                     arrowprops=dict(arrowstyle="-|>", color="black", lw=1.5))
-        ax.text(gx - 14, gy - 4, "g", fontsize=fs + 2, style="italic", ha="right", va="center")
+        ax.text(gx - 10, gy, "gravity", fontsize=fs, ha="right", va="center")
     else:
         ax.text(width - 6, 8, "gravity off", fontsize=fs, ha="right", va="top", bbox=box)
     # scale bar (bottom left): a round length in the scenario's unit
@@ -629,8 +643,8 @@ def _compose(job, img, width, height, *, pix, arrows, rings, coms, weights, fsca
     items.append(("centre of mass", COM_RGBA))
     text_y = height - 8
     for label, rgba in reversed(items):
-        ax.text(width - 8, text_y, "\u25A0 ", color=rgba[:3], fontsize=fs, ha="right", va="bottom")
-        ax.text(width - 18, text_y, label, fontsize=fs, ha="right", va="bottom")
+        ax.text(width - 8, text_y, "\u25A0", color=rgba[:3], fontsize=fs + 1, ha="right", va="bottom")
+        ax.text(width - 22, text_y, label, fontsize=fs, ha="right", va="bottom")
         text_y -= 11
     if fscale > 0 and arrows:
         fbar = _round_length(0.25 * half_w * 2 / fscale)

@@ -29,6 +29,7 @@ Format::
     source = "report"                  # what the stated figures are called ("the report prints")
     gravity_factor = 1000              # optional: the source's gravity-bearing figures are this many
                                        # times N*<length> (mixed rows: stated = factor * gravity + loads)
+    report_S = true                    # optional: show what the seed report's S would give per case
     [[section]]                        # optional closing sections (before the method notes)
     title = "..."
     text = '''markdown'''
@@ -66,6 +67,7 @@ IMG_DIR = "img"
 PICTURE_NOTE = "*Picture"  # lines starting with this (and image lines) are machine-dependent
 ROUNDOFF_REL = 1e-12  # relative differences below this are shown as "< 1e-12"
 DRIFT_FLOOR_SHARE = 1e-3  # drifts below this share of the tolerance are shown as a bound
+LINEAR_DRIFT = 1e-2  # rad|m: below this a drift is explained by the linear model (implied torque error shown)
 NOTES_DIR = "notes"
 
 
@@ -134,11 +136,12 @@ class Notes:
     intro: str = ""
     source: str = ""
     gravity_factor: float = 1.0
+    report_S: bool = False
     sections: tuple[tuple[str, str], ...] = ()
     cases: dict = field(default_factory=dict)
 
 
-NOTE_KEYS = {"title", "intro", "source", "gravity_factor", "section", "case"}
+NOTE_KEYS = {"title", "intro", "source", "gravity_factor", "section", "case", "report_S"}
 CASE_NOTE_KEYS = {"stated", "unit", "divide", "reading", "loads", "summary", "explain"}
 READINGS = ("gravity", "force", "mixed")
 
@@ -193,7 +196,8 @@ def load_notes(path) -> Notes:
     if not isinstance(gf, (int, float)) or not gf > 0:
         raise InputError(file, "gravity_factor", f"must be a positive number, got {gf!r}")
     return Notes(path=file, title=str(d.get("title", "")), intro=str(d.get("intro", "")),
-                 source=str(d.get("source", "")), gravity_factor=float(gf), sections=tuple(sections), cases=cases)
+                 source=str(d.get("source", "")), gravity_factor=float(gf), report_S=bool(d.get("report_S", False)),
+                 sections=tuple(sections), cases=cases)
 
 
 def _parse_number(s: str):
@@ -319,7 +323,8 @@ class CaseView:
     holds_digits; grav_stated = gravity_factor * grav (the gravity part in the source's scale);
     implied_load = the load part the stated figure contains (force rows: the claim; mixed rows:
     stated - grav_stated); split = grav + implied_load (a mixed row read unit-consistently);
-    point[k] (load k's point, display length, its part's frame; None = centre of mass),
+    point[k] (load k's point, display length, its part's frame; None = centre of mass), force[k]
+    (N, world), moment[k] (N*<length>, world),
     lever[k][j] = d tau_j / d x_k (moving load k along its part's x axis; N), x_for[k][j] = the x
     of load k that would reproduce implied_load at joint j; jac[k] = 6 x nq Jacobian of load k's
     point (rows [angular; linear], linear in display length per rad); d12 dict of joint 1 - joint 2
@@ -360,6 +365,8 @@ class CaseView:
     implied_load: list | None
     split: list | None
     point: list
+    force: list
+    moment: list
     load_names: list
     lever: list
     x_for: list
@@ -407,7 +414,7 @@ def case_view(sc: Scenario, r, notes: Notes | None) -> CaseView:
     repS_load = _disp_tau(tau_report_S(arm, q, r.loads, gravity=False, length=L), pri, L)
     scale_disp = _disp_tau(r.tau_scale, pri, L)
     scale = max([abs(x) for x in scale_disp] + [0.0])
-    decimals = 3 if scale <= 0 else int(np.clip(6 - math.floor(math.log10(scale)), 0, 9))
+    decimals = 4 if scale <= 0 else int(np.clip(7 - math.floor(math.log10(scale)), 0, 9))
 
     def clean(vals):
         if vals is None:
@@ -507,7 +514,9 @@ def case_view(sc: Scenario, r, notes: Notes | None) -> CaseView:
         decimals=decimals, scale=scale, ours=ours, rec=rec, mj=mj, grav=grav, load=load, repS=repS,
         repS_load=repS_load, claimed=claimed, simulated_claim=simulated_claim, err=err, rel=rel, repS_err=repS_err,
         repS_miss=repS_miss, stated=stated, stated_num=stated_num, half_digit=half, holds_digits=holds,
-        grav_stated=grav_stated, implied_load=implied, split=split, point=points, load_names=names, lever=levers,
+        grav_stated=grav_stated, implied_load=implied, split=split, point=points,
+        force=[list(map(float, ld.force)) for ld in r.loads], moment=[[x / L for x in ld.moment] for ld in r.loads],
+        load_names=names, lever=levers,
         x_for=x_for, jac=jacs, d12=d12,
         drift=None if v is None else v.max_drift, drift_claimed=None if cl is None else cl.max_drift,
         drift_s=fdrift(None if v is None else v.max_drift, case.tolerance),
@@ -581,7 +590,13 @@ def fdiff(x) -> str:
 
 
 def fpct(x) -> str:
-    return "\u2013" if x is None else _clean_zero(f"{100 * x:+.1f} %")
+    if x is None:
+        return "\u2013"
+    if x == 0:
+        return "0 %"
+    if abs(x) < 5e-4:
+        return "< 0.05 %"
+    return f"{100 * x:+.1f} %"
 
 
 def fq(x) -> str:
@@ -602,9 +617,29 @@ def fill(template: str, *, c=None, C=None, M=None, notes: Notes | None = None, w
     if not template:
         return ""
     try:
-        return FORMATTER.format(template, c=c, C=C, M=M)
+        return reflow(FORMATTER.format(template, c=c, C=C, M=M))
     except (KeyError, IndexError, AttributeError, ValueError, TypeError) as e:
         raise InputError(notes.path if notes else "", where, f"template: {type(e).__name__}: {e}") from None
+
+
+def reflow(text: str) -> str:
+    """Join the hard-wrapped lines of each paragraph and list item (tables and code stay as they are)."""
+    blocks = re.split(r"\n\s*\n", text.strip())
+    out = []
+    for b in blocks:
+        lines = b.splitlines()
+        if not lines or lines[0].lstrip().startswith(("|", "```", "<")):
+            out.append(b)
+            continue
+        items: list[str] = []
+        for ln in lines:
+            s = ln.strip()
+            if re.match(r"^([*-]|\d+\.)\s", s) or not items:
+                items.append(s)
+            else:
+                items[-1] += " " + s
+        out.append("\n".join(items))
+    return "\n\n".join(out)
 
 
 # ======================================================================================
@@ -749,25 +784,32 @@ def _holds_cell(v: CaseView, src: str) -> str:
     d = v.decimals
     parts = []
     stated_j = [c is not None for c in v.claimed]
+    missing = [v.joints[j] for j, s in enumerate(stated_j) if not s]
     if v.holds_digits is not None:
         ok = [h for h in v.holds_digits if h is not None]
-        if ok and all(ok):
+        if ok and all(ok) and missing:
+            shown = [j for j, h in enumerate(v.holds_digits) if h is not None]
+            parts.append(", ".join(v.joints[j] for j in shown) + " holds to its printed digits (off by "
+                         + ", ".join(fdiff(v.err[j]) for j in shown) + ")")
+        elif ok and all(ok):
             parts.append("yes, to its printed digits (off by " + ", ".join(fdiff(x) for x in v.err) + ")")
         elif ok:
             bad = [f"{v.joints[j]} off by {fdiff(v.err[j])} ({fpct(v.rel[j])})" for j, h in
                    enumerate(v.holds_digits) if h is False]
             good = [v.joints[j] for j, h in enumerate(v.holds_digits) if h is True]
             parts.append("**NO**: " + "; ".join(bad) + (f"; {', '.join(good)} holds" if good else ""))
-        missing = [v.joints[j] for j, s in enumerate(stated_j) if not s]
         if missing:
-            parts.append(f"{', '.join(missing)} not stated")
+            parts.append(f"{', '.join(missing)} not stated, so not simulated")
     if v.simulated_claim and v.drift_claimed is not None:
-        word = "holds" if v.claimed_passed else "drifts"
-        parts.append(f"in MuJoCo it {word}: drift {fdrift(v.drift_claimed, v.tolerance)} in {fg(v.duration, 4)} s")
+        if v.claimed_passed:
+            parts.append(f"applied as stated it holds in MuJoCo (drift {fdrift(v.drift_claimed, v.tolerance)})")
+        else:
+            parts.append(f"applied as stated it drifts {fdrift(v.drift_claimed, v.tolerance)} in "
+                         f"{fg(v.duration, 4)} s")
     elif v.holds_digits is None and v.err is not None:
         parts.append("off by " + ", ".join(fdiff(x) for x in v.err))
-    if not v.simulated_claim:
-        parts.append("not simulated (not every joint stated)")
+    if not v.simulated_claim and not missing:
+        parts.append("not simulated")
     return "; ".join(parts)
 
 
@@ -822,7 +864,7 @@ def _case_section(e: Entry, v: CaseView, r, figures: Figures, C, M) -> list[str]
     if r.case.gravity and r.loads:
         row("gravity part", v.grav)
         row("load part", v.load)
-    if r.loads and v.stated is not None:
+    if r.loads and e.notes and e.notes.report_S:
         row(f"the {src}'s S (twist form) would give", v.repS)
     if v.claimed is not None:
         row(f"{src} \u2212 ours", v.err, fmt=fdiff)
@@ -844,7 +886,8 @@ def _case_section(e: Entry, v: CaseView, r, figures: Figures, C, M) -> list[str]
         pri = _is_prismatic(r.arm)
         for label, run in runs:
             vd = run.verdict
-            verdict = "PASS" if vd.passed else "FAIL: " + "; ".join(vd.reasons)
+            reasons = [re.sub(r"\(joint (\d+)\)", lambda m: f"({_joint_name(v, m.group(1))})", x) for x in vd.reasons]
+            verdict = "PASS" if vd.passed else "FAIL: " + "; ".join(reasons)
             out.append(f"| {label} | {fvec(_disp_tau(run.tau, pri, sc.length), d)} | "
                        f"{fdrift(vd.max_drift, v.tolerance)} | {fg(vd.horizon, 4)} s of {fg(v.duration, 4)} s | "
                        f"{verdict} |")
@@ -855,21 +898,47 @@ def _case_section(e: Entry, v: CaseView, r, figures: Figures, C, M) -> list[str]
         if v.horizon is not None and v.horizon < v.duration - 1e-12:
             lines.append(f"Horizon: {r.analytic.verdict.method}.")
         lines.append(_stability_text(v))
-        if r.claimed is not None and v.implied_claimed is not None and not v.claimed_passed:
-            lines.append(f"The claim's drift implies a torque error of ({', '.join(fdiff(x) for x in v.implied_claimed)}) "
+        if (r.claimed is not None and v.implied_claimed is not None and not v.claimed_passed
+                and v.drift_claimed is not None and v.drift_claimed <= LINEAR_DRIFT):
+            lines.append(f"The claim's drift implies a torque error of ({_implied(v.implied_claimed)}) "
                          f"under the linear model; it is off by ({', '.join(fdiff(x) for x in v.err)}).")
         out += [" ".join(lines), ""]
     # singularities, notes
-    from sim.report_text import singularity_flags
-
-    for s in singularity_flags(r):
-        name = s["body"]
-        out.append(f"- Jacobian at {name}: {s['flag']}.")
+    for line in _singularity_lines(r, v):
+        out.append(f"- {line}.")
     for n in r.notes:
         out.append(f"- {n}.")
     out.append("")
     if cn and cn.explain:
         out += [fill(cn.explain, c=v, C=C, M=M, notes=e.notes, where=f"case.{v.name}.explain").strip(), ""]
+    return out
+
+
+def _joint_name(v: CaseView, index: str) -> str:
+    i = int(index)
+    return v.joints[i] if 0 <= i < len(v.joints) else f"joint {index}"
+
+
+def _implied(vals) -> str:
+    """An implied torque error (a least-squares fit): 3 digits; entries below 1e-3 of the largest as 0."""
+    big = max([abs(x) for x in vals if x is not None and math.isfinite(x)] + [0.0])
+    return ", ".join("0" if big == 0 or abs(x) < 1e-3 * big else _clean_zero(f"{x:.3g}") for x in vals)
+
+
+def _singularity_lines(r, v: CaseView) -> list[str]:
+    """The Jacobian's rank at every load point (or at the last body's centre of mass), one line each."""
+    from analysis.singularity import analyse
+
+    points = [(f"{v.load_names[k]}'s point ({r.case.loads[k].body})" if r.case.loads[k].point is not None else
+               f"{v.load_names[k]}'s body ({r.case.loads[k].body}, at its centre of mass)", ld.body, ld.point)
+              for k, ld in enumerate(r.loads)]
+    if not points:
+        last = len(r.arm.bodies) - 1
+        points = [(f"the centre of mass of {r.arm.bodies[last].name}", last, r.arm.bodies[last].com)]
+    out = []
+    for label, body, point in points:
+        rep = analyse(r.arm, np.asarray(r.case.q), body=body, point=point)
+        out.append(f"Jacobian at {label}: {rep.flag}")
     return out
 
 
@@ -1001,16 +1070,14 @@ def drift_plot(result, out: Path, *, title: str = "", width: int = 480, height: 
         ax.set_xlim(0, t_end)
     ax.set_ylim(floor / 3, max(tol * 30, float(np.max([np.max(np.abs(r.drift)) for r in (result.analytic, result.claimed)
                                                             if r is not None] + [tol])) * 3))
-    if zero:
-        ax.text(0.98, 0.04, f"{' and '.join(zero)}: drift below {fg(floor * 1e3 / 1e3, 1)} (bottom line)",
-                transform=ax.transAxes, ha="right", va="bottom", fontsize=7, color="0.3")
+    sub = f"\n{' and '.join(zero)}: drift below {fg(floor, 1)}, drawn on the bottom line" if zero else ""
     ax.set_xlabel("simulated time (s)", fontsize=8)
     ax.set_ylabel("|q(t) \u2212 q0| (rad | m)", fontsize=8)
     ax.tick_params(labelsize=7)
     ax.grid(True, which="major", alpha=0.3)
     if shown_any:
-        ax.legend(fontsize=6.5, loc="center right", framealpha=0.85)
-    ax.set_title(title or f"{result.case.name}: drift in MuJoCo", fontsize=9, loc="left")
+        ax.legend(fontsize=6.5, loc="best", framealpha=0.9)
+    ax.set_title((title or f"{result.case.name}: drift in MuJoCo") + sub, fontsize=8, loc="left")
     fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
