@@ -444,7 +444,7 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
         drift = q - q0[None, :]
         effort = np.tile(joint_effort(it.cm, ctrls[k]), (len(time), 1))
         verdict = judge(time=time, drift=drift, response=responses[i], tolerance=it.case.tolerance,
-                        tau_scale=it.tau_scale, extra_reasons=sats[k])
+                        tau_scale=it.tau_scale, extra_reasons=sats[k], joint_names=it.arm.joint_names)
         runs[(i, label)] = Run(label, tuple(map(float, tau)), tuple(map(float, ctrls[k])), time, q, qdot, effort,
                                drift, verdict, tuple(sats[k]))
     results = []

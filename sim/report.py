@@ -886,8 +886,7 @@ def _case_section(e: Entry, v: CaseView, r, figures: Figures, C, M) -> list[str]
         pri = _is_prismatic(r.arm)
         for label, run in runs:
             vd = run.verdict
-            reasons = [re.sub(r"\(joint (\d+)\)", lambda m: f"({_joint_name(v, m.group(1))})", x) for x in vd.reasons]
-            verdict = "PASS" if vd.passed else "FAIL: " + "; ".join(reasons)
+            verdict = "PASS" if vd.passed else "FAIL: " + "; ".join(vd.reasons)
             out.append(f"| {label} | {fvec(_disp_tau(run.tau, pri, sc.length), d)} | "
                        f"{fdrift(vd.max_drift, v.tolerance)} | {fg(vd.horizon, 4)} s of {fg(v.duration, 4)} s | "
                        f"{verdict} |")
@@ -912,11 +911,6 @@ def _case_section(e: Entry, v: CaseView, r, figures: Figures, C, M) -> list[str]
     if cn and cn.explain:
         out += [fill(cn.explain, c=v, C=C, M=M, notes=e.notes, where=f"case.{v.name}.explain").strip(), ""]
     return out
-
-
-def _joint_name(v: CaseView, index: str) -> str:
-    i = int(index)
-    return v.joints[i] if 0 <= i < len(v.joints) else f"joint {index}"
 
 
 def _implied(vals) -> str:

@@ -177,6 +177,7 @@ def judge(
     tolerance: float,
     tau_scale: np.ndarray,
     extra_reasons=(),
+    joint_names=None,
 ) -> Verdict:
     """Judge a drift record.
 
@@ -210,7 +211,8 @@ def judge(
         reasons.append("the simulation diverged (non-finite state)")
     if max_drift > tolerance:
         j = int(np.argmax(window.max(axis=0)))
-        reasons.append(f"drift {max_drift:.3g} exceeds tolerance {tolerance:.3g} (joint {j})")
+        name = joint_names[j] if joint_names is not None else f"joint #{j}"
+        reasons.append(f"drift {max_drift:.3g} exceeds tolerance {tolerance:.3g} (largest at {name})")
     if last < min(10, nt - 1):
         reasons.append(f"horizon too short to judge ({horizon:.3g} s): the pose amplifies round-off too fast; "
                        "use a smaller duration or a larger tolerance")
