@@ -12,97 +12,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from arms import PR, RR
 from models.scenario import load_scenario
 from sim.check import check_scenario, prepare_case, run_prepared
 from sim.model import prepare
 
 REPO = Path(__file__).resolve().parent.parent
 
-RR = """
-name = "rr"
-ground = "base"
-gravity = [0, -9.81, 0]
-[units]
-length = "mm"
-mass = "g"
-angle = "deg"
-[[part]]
-name = "base"
-mass = 500
-inertia = [1e5, 1e5, 1e5]
-[[part]]
-name = "link1"
-mass = 300
-com = [250, 0, 0]
-inertia = [1e4, 6e6, 6e6]
-[[part]]
-name = "link2"
-mass = 200
-com = [200, 0, 0]
-inertia = [1e4, 3e6, 3e6]
-[[joint]]
-name = "j1"
-type = "revolute"
-parent = "base"
-child = "link1"
-axis = [0, 0, 1]
-lower = 0
-upper = 180
-[[joint]]
-name = "j2"
-type = "revolute"
-parent = "link1"
-child = "link2"
-translation = [500, 0, 0]
-axis = [0, 0, 1]
-lower = -90
-upper = 90
-[[motor]]
-name = "m1"
-joint = "j1"
-rating = 1e5
-[[motor]]
-name = "m2"
-joint = "j2"
-rating = 1e5
-"""
 
-PR = """
-name = "pr"
-ground = "base"
-gravity = [0, -9.81, 0]
-[units]
-length = "mm"
-mass = "g"
-[[part]]
-name = "base"
-mass = 500
-inertia = [1e5, 1e5, 1e5]
-[[part]]
-name = "slider"
-mass = 300
-com = [0, 0, 0]
-inertia = [1e5, 1e5, 1e5]
-[[part]]
-name = "arm"
-mass = 200
-com = [200, 0, 0]
-inertia = [1e4, 3e6, 3e6]
-[[joint]]
-name = "slide"
-type = "prismatic"
-parent = "base"
-child = "slider"
-axis = [1, 0, 0]
-lower = -500
-upper = 500
-[[joint]]
-name = "hinge"
-type = "revolute"
-parent = "slider"
-child = "arm"
-axis = [0, 0, 1]
-"""
 
 # an upright three-link chain of 0.1 m rods, 0.1 kg each (hinges about y, gravity -z)
 UPRIGHT = """

@@ -17,6 +17,7 @@ import pytest
 from analysis.statics import tau_eq_jacobian, tau_eq_recursive
 from analysis.sweep import Payload, StaticKernel, make_spec, poses, sweep, tau_chunk
 from analysis.wrench import Load
+from arms import rated_rr
 from chains import make_case, random_q
 from models.errors import InputError
 from models.mjcf import load_arm
@@ -26,55 +27,7 @@ REPO = Path(__file__).resolve().parent.parent
 SEED_ARM = REPO / "models" / "seed_arm_rr.toml"
 DEG = np.pi / 180
 
-RATED = """
-name = "rated_rr"
-ground = "base"
-gravity = [0, -9.81, 0]
-[units]
-length = "mm"
-mass = "g"
-angle = "deg"
-[[part]]
-name = "base"
-mass = 500
-inertia = [1e5, 1e5, 1e5]
-[[part]]
-name = "link1"
-mass = 300
-com = [250, 0, 0]
-inertia = [1e4, 6e6, 6e6]
-[[part]]
-name = "link2"
-mass = 200
-com = [200, 0, 0]
-inertia = [1e4, 3e6, 3e6]
-[[joint]]
-name = "j1"
-type = "revolute"
-parent = "base"
-child = "link1"
-axis = [0, 0, 1]
-lower = 0
-upper = 180
-[[joint]]
-name = "j2"
-type = "revolute"
-parent = "link1"
-child = "link2"
-translation = [500, 0, 0]
-axis = [0, 0, 1]
-lower = -90
-upper = 90
-[[motor]]
-name = "m1"
-joint = "j1"
-gear = 2
-rating = 750
-[[motor]]
-name = "m2"
-joint = "j2"
-rating = 5000
-"""
+RATED = rated_rr(gear1=2, rating1=750, rating2=5000, name="rated_rr")
 
 
 @pytest.fixture(scope="module")
