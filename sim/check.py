@@ -25,7 +25,8 @@ from analysis.wrench import Load, LoadBatch, resolve_load
 from models.arm import ArmModel
 from models.scenario import CaseSpec, Scenario
 from sim.model import CheckModel, prepare
-from sim.verdict import Response, Stability, Verdict, judge, linear_response, linear_responses
+from analysis.linear import Response, Stability, linear_response, linear_responses
+from sim.verdict import Verdict, judge
 from sim.wrenches import generalized_load, xfrc_applied
 
 CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
