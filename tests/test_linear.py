@@ -45,5 +45,6 @@ def test_matrix_response_matches_fine_stepping_and_batch_equals_single():
         ref = _stepped(Ms[i], Ks[i], fine)[::10]
         np.testing.assert_allclose(single.G, ref, rtol=0, atol=2e-3 * np.max(np.abs(ref)))  # first-order stepping
     # a wrong stiffness changes the response (the comparison can fail)
-    other = linear_response(Ms[0], 1.1 * Ks[0], t)
-    assert np.max(np.abs(other.G - batch[0].G)) > 1e-3 * np.max(np.abs(batch[0].G))
+    long = np.linspace(0, 5, 501)
+    base, other = linear_response(Ms[0], Ks[0], long), linear_response(Ms[0], 1.1 * Ks[0], long)
+    assert np.max(np.abs(other.G - base.G)) > 1e-2 * np.max(np.abs(base.G))
