@@ -9,8 +9,8 @@ numpy arrays for notebooks and for ``eqcheck inspect`` / ``eqcheck plot``::
     log = load_log("logs/seed_report-20250101T120000.000000Z.mcap")
     case = log["ex1-p5"]
     case.time, case.q, case.drift              # analytic run, (nt,), (nt x nq)
-    case.M, case.K                             # joint inertia and d tau_eq / dq at q0
-    stability(case.M, case.K).kind             # 'stable' | 'marginal' | 'unstable'
+    case.M, case.K_simulated                   # joint inertia, d tau / dq at q0 of the loads as simulated
+    stability(case.M, case.K_simulated).kind   # 'stable' | 'marginal' | 'unstable' (as the simulator judges)
     residual_torque(case, "claimed").tau       # torque error that explains the drift
 
 Time: message times are *simulated* time in integer nanoseconds, t = 0 of the
@@ -50,9 +50,12 @@ TIME_EPOCH = ("simulated time: t = 0 of the simulation is 0 ns, i.e. the Unix ep
 WORLD_FRAME = "world"
 RUNS = ("analytic", "claimed")
 
-# per-step topics (one message per logged step) and the once-only scene topic
+# per-step topics (one message per logged step), the transforms (logged steps at most 10 ms apart, and the
+# last) and the once-only topics (one message at t = 0: the scene, and the loads, which are constant)
 JOINT_STATES, DRIFT, WRENCHES, TRANSFORMS, SCENE = "joint_states", "drift", "wrenches", "tf", "scene"
-PER_STEP = (JOINT_STATES, DRIFT, TRANSFORMS, WRENCHES)
+PER_STEP = (JOINT_STATES, DRIFT)
+ONCE = (SCENE, WRENCHES)
+TOPICS = PER_STEP + (TRANSFORMS,) + ONCE
 SCHEMA_NAMES = {
     JOINT_STATES: "foxglove.JointStates",
     TRANSFORMS: "foxglove.FrameTransforms",
@@ -703,13 +706,23 @@ def jsonable(x):
 
 
 def summarize_case(case: CaseLog) -> dict:
-    """Everything `eqcheck inspect` shows for one case (SI units), JSON-ready."""
-    st = stability(case.M, case.K) if case.nq else StabilityResult("marginal", 0.0, ())
+    """Everything `eqcheck inspect` shows for one case (SI units), JSON-ready.
+
+    The stability class is recomputed from the stored M and `CaseLog.K_simulated`
+    (the stiffness of gravity and of the loads as MuJoCo applies them, which the
+    drift obeys and the simulator judges with); with ``K`` (the loads following
+    their points) it is given too, under ``loads_following_points``.
+    """
+    none = StabilityResult("marginal", 0.0, ())
+    st = stability(case.M, case.K_simulated) if case.nq else none
+    st_k = stability(case.M, case.K) if case.nq else none
     sim_st = case.meta.get("stability") or {}
-    agrees = (sim_st.get("kind") == st.kind
-              and abs((sim_st.get("growth_rate") or 0.0) - st.growth_rate) <= 1e-6 * max(1.0, st.growth_rate))
+    # logs written before the simulator judged with K_simulated say nothing of it: compare like with like
+    same_basis = st if sim_st.get("K", "K") == "K_simulated" or "K_simulated" not in case.meta else st_k
+    agrees = (sim_st.get("kind") == same_basis.kind
+              and abs((sim_st.get("growth_rate") or 0.0) - same_basis.growth_rate)
+              <= 1e-6 * max(1.0, same_basis.growth_rate))
     rd = roundoff_drift(case)
-    st_sim = stability(case.M, case.K_simulated) if case.nq else st
     k_diff = float(np.max(np.abs(case.K_simulated - case.K), initial=0.0)) if case.nq else 0.0
     out = {
         "name": case.name,
@@ -730,14 +743,14 @@ def summarize_case(case: CaseLog) -> dict:
         "tau_claimed": case.tau_claimed,
         "claimed_error": None if case.tau_claimed is None else case.tau_claimed - case.tau_eq,
         "stability": {
-            "kind": st.kind, "growth_rate": st.growth_rate,
+            "kind": st.kind, "growth_rate": st.growth_rate, "stiffness": "K_simulated",
             "eigenvalues": [[e.real, e.imag] for e in st.eigenvalues],
             "simulator": sim_st.get("kind"), "simulator_growth_rate": sim_st.get("growth_rate"),
             "agrees_with_simulator": agrees,
             "explanation": st.explain(case.duration, rd),
             "roundoff_drift_at_end": rd,
-            "simulated_loads": {"kind": st_sim.kind, "growth_rate": st_sim.growth_rate,
-                                "K_difference": k_diff},
+            "loads_following_points": {"kind": st_k.kind, "growth_rate": st_k.growth_rate,
+                                       "K_difference": k_diff},
         },
         "runs": {},
     }

@@ -93,7 +93,7 @@ def plot_drift(log: Log, output, *, cases=None, size: tuple[int, int] | None = N
             top = max(case.tolerance, float(pos.max()) if pos.size else 0.0) * 1.15
             ax.set_ylim(0, top)
         ax.set_xlim(0, t_end)
-        st = stability(case.M, case.K) if case.nq else None
+        st = stability(case.M, case.K_simulated) if case.nq else None
         verdict = {True: "PASS", False: "FAIL", None: "not simulated"}[case.passed]
         title = f"case {case.name}: {verdict}"
         if st is not None:

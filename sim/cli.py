@@ -153,8 +153,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--timestep", type=float, help="timestep, s (overrides the scenario)")
     r.add_argument("--tolerance", type=float, help="largest |q(t) - q0| allowed, rad or m (overrides the scenario)")
     r.add_argument("--log-dir", default="logs", help="directory for the MCAP log (default: logs/)")
-    r.add_argument("--log-every", type=int, default=1, metavar="N",
-                   help="log every N-th step (decimation; default 1 = every step)")
+    r.add_argument("--log-every", default="auto", metavar="N",
+                   help="log every N-th step (1 = every step); default 'auto': about 50 evenly spaced frames per "
+                        "run plus its first steps at growing spacing (the running max drift and the verdict "
+                        "figures are over every step whatever is logged)")
     r.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
     r.add_argument("--json", action="store_true", help="print one JSON object (SI units) instead of the table")
     r.set_defaults(func=cmd_run)
@@ -192,8 +194,14 @@ def _check_numbers(args) -> None:
         v = getattr(args, name, None)
         if v is not None and not (v > 0 and v < float("inf")):
             raise UsageError(f"--{name}: must be a positive finite number, got {v}")
-    if getattr(args, "log_every", 1) is not None and getattr(args, "log_every", 1) < 1:
-        raise UsageError(f"--log-every: must be at least 1, got {args.log_every}")
+    every = getattr(args, "log_every", None)
+    if every is not None and every != "auto":
+        try:
+            args.log_every = int(every)
+        except ValueError:
+            raise UsageError(f"--log-every: expected 'auto' or an integer, got {every!r}") from None
+        if args.log_every < 1:
+            raise UsageError(f"--log-every: must be at least 1, got {args.log_every}")
 
 
 def main(argv=None) -> int:

@@ -62,8 +62,11 @@ def format_inspect(log, summary: dict) -> str:
     """The text report of `eqcheck inspect` (SI units)."""
     m = log.meta
     sha = (m.get("scenario_sha256") or "")[:12]
+    dec = m.get("decimate")
+    logged = (f"about {m.get('auto_frames')} frames per run logged (--log-every auto)" if dec == "auto"
+              else f"every {dec} step(s) logged")
     lines = [f"log {log.path}: {len(log)} case(s) of scenario {m.get('scenario_file')} (sha256 {sha}...), "
-             f"MuJoCo {m.get('mujoco_version')}, every {m.get('decimate')} step(s) logged; "
+             f"MuJoCo {m.get('mujoco_version')}, {logged}; "
              + ("intact (all CRCs checked)" if log.complete else "DAMAGED: " + "; ".join(log.problems))]
     for c in summary["cases"]:
         types = c["joint_types"]
@@ -89,13 +92,15 @@ def format_inspect(log, summary: dict) -> str:
         st = c["stability"]
         agree = "agrees with" if st["agrees_with_simulator"] else "DISAGREES with"
         lines.append(f"  stability     {st['kind']}, growth rate {st['growth_rate']:.4g} 1/s (recomputed from the "
-                     f"stored M and K; {agree} the simulator: {st['simulator']}, "
+                     f"stored M and K_simulated; {agree} the simulator: {st['simulator']}, "
                      f"{_g(st['simulator_growth_rate'])} 1/s)")
-        sl = st.get("simulated_loads") or {}
-        if sl.get("K_difference"):
-            lines.append(f"                the loads as simulated (constant xfrc_applied: force at the centre of "
-                         f"mass, fixed couple) have a stiffness off K by up to {sl['K_difference']:.3g}: with it "
-                         f"{sl['kind']}, growth rate {sl['growth_rate']:.4g} 1/s (the drift follows this one)")
+        kp = st.get("loads_following_points") or {}
+        if kp.get("K_difference"):
+            lines.append("                " + _wrap(
+                f"MuJoCo holds each load as a constant xfrc_applied (force at the centre of mass, couple fixed "
+                f"at q0), whose stiffness K_simulated differs from K (the loads following their points) by up "
+                f"to {kp['K_difference']:.3g}; the drift follows K_simulated. With K: {kp['kind']}, growth rate "
+                f"{kp['growth_rate']:.4g} 1/s.", 16))
         lines.append("                " + _wrap(st["explanation"], 16))
         for reason in v.get("reasons", []):
             lines.append(f"  reason        {reason}")
@@ -107,8 +112,8 @@ def format_inspect(log, summary: dict) -> str:
             lines.append(f"    final drift {_vec(r['final_drift'], 3)} {qu} at t = {_g(r['final_time'])} s")
             res = r["residual_torque"]
             early = r["residual_torque_early"]
-            text = (f"    residual    {_vec(res['tau'], 5)} {tu} estimated from the drift (linear model M ddq + K dq "
-                    f"= dtau, {res['samples']} samples to t = {_g(res['window'])} s; early-time t^2 fit: "
+            text = (f"    residual    {_vec(res['tau'], 5)} {tu} estimated from the drift (linear model "
+                    f"M ddq + K_simulated dq = dtau, {res['samples']} samples to t = {_g(res['window'])} s; early-time t^2 fit: "
                     f"{_vec(early['tau'], 5)})")
             lines.append(text)
             if label == "analytic" and "residual_below_resolution" in r:
@@ -175,8 +180,8 @@ def register(sub) -> None:
         "inspect", help="summarise an MCAP drift log: drift, verdict, torques, stability, residual torque",
         description="Read an MCAP log written by 'eqcheck run' (no MuJoCo needed) and print, per case: max and "
                     "final drift per joint, the verdict, analytic and claimed torques, resolution, horizon, the "
-                    "stability class and growth rate recomputed from the stored M and K (with why an unstable "
-                    "pose drifts even with exact torques), and the residual torque estimated from the drift. "
+                    "stability class and growth rate recomputed from the stored M and K_simulated (with why an "
+                    "unstable pose drifts even with exact torques), and the residual torque estimated from the drift. "
                     "SI units. Exit 0, or 2 if the log is missing, corrupt or truncated.")
     i.add_argument("log", help="MCAP log file (.mcap)")
     i.add_argument("--json", action="store_true", help="print one JSON object instead of the text report")

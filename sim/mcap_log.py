@@ -1,42 +1,55 @@
 """MCAP trajectory logs of equilibrium checks, for Foxglove and for `analysis.drift_log`.
 
-``write_log(results, scenario=sc, log_dir=Path("logs"), decimate=1)`` writes
+``write_log(results, scenario=sc, log_dir=Path("logs"), decimate="auto")`` writes
 one MCAP file for every case of a scenario run and returns its path. The file
 is chunked, indexed, zstd-compressed, with a summary and CRCs; it is written
 as ``.<name>.partial`` and renamed only once complete, so an interrupted run
 never leaves a file that looks whole.
 
 Per case (``<case>`` is the case name made topic-safe) and per run (the
-analytic torques, and the claimed ones under ``<case>/claimed``):
+analytic torques, and the claimed ones under ``<case>/claimed``; the wrenches
+are per case):
 
 =========================  ==========================  ======================================
 topic                      schema                      content
 =========================  ==========================  ======================================
-/<case>/joint_states       foxglove.JointStates        name, position, velocity, effort
-/<case>/drift              eqcheck.Drift               q(t) - q0 and running max |q - q0|
-/<case>/tf                 foxglove.FrameTransforms    world -> every body, world -> every load
-/<case>/wrenches           eqcheck.Wrenches            per load: body, world point, force,
+/<case>/joint_states       foxglove.JointStates        every logged step: name, position,
+                                                       velocity, effort
+/<case>/drift              eqcheck.Drift               every logged step: q(t) - q0 and the
+                                                       running max |q - q0| over every step
+/<case>/tf                 foxglove.FrameTransforms    logged steps at most 10 ms apart and the
+                                                       last (first and last only for an arm that
+                                                       does not visibly move): world -> every
+                                                       body, world -> every load
+/<case>/wrenches           eqcheck.Wrenches            once per case, at t = 0 (the loads are
+                                                       constant): per load body, point, force,
                                                        moment, the xfrc_applied it became
 /<case>/scene              foxglove.SceneUpdate        once at t = 0: the arm as lines and the
                                                        load arrows, frame-locked to the tf frames
 =========================  ==========================  ======================================
 
-Times are simulated time in integer nanoseconds, t = 0 == 0 ns (the Unix
-epoch), never the wall clock (`analysis.drift_log.TIME_EPOCH`). Messages are
-JSON (floats written with ``repr``, so they read back bit for bit; non-finite
-values as ``null``); schemas are JSON Schema. Metadata records ``eqcheck.run``
-and ``eqcheck.case`` (JSON strings) hold everything `analysis.drift_log` needs
-to redo the linear analysis without MuJoCo; the scenario and model files are
-attached.
+Logged steps (`log_steps`): ``decimate="auto"`` (the default, and ``eqcheck run``'s)
+about 50 evenly spaced frames per run plus the first steps at growing spacing;
+an integer N every N-th step (1: every step). Times are simulated time in integer
+nanoseconds, t = 0 == 0 ns (the Unix epoch), never the wall clock
+(`analysis.drift_log.TIME_EPOCH`). Messages are JSON (floats written with
+``repr``, so they read back bit for bit; non-finite values as ``null``); schemas
+are JSON Schema. Metadata records ``eqcheck.run`` and ``eqcheck.case`` (JSON
+strings) hold everything `analysis.drift_log` needs to redo the linear analysis
+without MuJoCo; the scenario and model files are attached. Nothing here compiles
+or steps a MuJoCo model: every model fact comes from the `sim.check.CaseResult`.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import hashlib
+import itertools
 import json
 import math
 import os
+import struct
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
@@ -164,7 +177,8 @@ SCHEMAS = {
         "title": "eqcheck.Wrenches",
         "description": "The external loads: force (N) through a body point, free moment (N m), world axes; "
                        "and the MuJoCo xfrc_applied contribution ([force; torque] at the body's centre of mass, "
-                       "computed at q0 and held constant during the run)",
+                       "computed at q0 and held constant during the run). Published once, at t = 0: the loads "
+                       "are constant (point_world is the point at q0; where it is later: tf frame <case>/load<i>)",
         "type": "object",
         "properties": {
             "timestamp": _T,
@@ -181,133 +195,229 @@ SCHEMAS = {
     },
 }
 
-INTEGRATORS = {"mjINT_EULER": "Euler", "mjINT_RK4": "RK4", "mjINT_IMPLICIT": "implicit",
-               "mjINT_IMPLICITFAST": "implicitfast"}
+
+INTEGRATORS = {"EULER": "Euler", "RK4": "RK4", "IMPLICIT": "implicit", "IMPLICITFAST": "implicitfast"}
+
+AUTO = "auto"
+AUTO_FRAMES = 50  # decimate="auto": about this many evenly spaced frames per run (see `log_steps`)
+HEAD_RATIO = 2 ** 0.5  # decimate="auto": the first steps at spacing growing by this factor
+TF_PERIOD = 0.01  # s: transforms at most every 10 ms of simulated time (100 Hz; Foxglove interpolates them)
+TF_STILL = 1e-6  # a run whose frames all stay this close to their q0 pose (x the reach; quaternion units) is still
 
 
 # --------------------------------------------------------------------------------------
-# fast JSON: byte templates with %r for floats (repr round-trips exactly)
+# which steps are logged
+# --------------------------------------------------------------------------------------
+def check_decimate(decimate):
+    """``"auto"`` or an integer >= 1 (else ValueError)."""
+    if decimate == AUTO:
+        return AUTO
+    if isinstance(decimate, bool) or not isinstance(decimate, (int, np.integer)) or decimate < 1:
+        raise ValueError(f"decimate: must be 'auto' or an integer >= 1, got {decimate!r}")
+    return int(decimate)
+
+
+def log_steps(nt: int, decimate) -> tuple[np.ndarray, int]:
+    """The logged steps of a run of ``nt`` states (steps 0 .. nt - 1) and their even spacing.
+
+    An integer ``decimate`` N: every N-th step, the last always. ``"auto"``: every
+    d-th step with d = round((nt - 1) / AUTO_FRAMES) (about 50 frames per run,
+    whatever its duration and timestep), plus the steps before d at a spacing
+    growing by sqrt(2) (1, 2, 3, 4, 6, 8, 11, 16, ...): a torque error first shows
+    as a drift growing like t^2 from rest, and these early samples are the ones the
+    residual-torque estimate (`analysis.drift_log.residual_torque`) can fit before
+    the drift leaves the linear range, at any size of the error.
+    """
+    if nt <= 0:
+        return np.zeros(0, np.int64), 1
+    if decimate == AUTO:
+        d = max(1, int(round((nt - 1) / AUTO_FRAMES)))
+        head, k = set(), 0
+        while (s := int(round(HEAD_RATIO ** k))) < min(d, nt):
+            head.add(s)
+            k += 1
+    else:
+        d, head = int(decimate), set()
+    return _grid(nt, d, sorted(head)), d
+
+
+def _grid(nt: int, stride: int, head=()) -> np.ndarray:
+    """0, stride, 2 stride, ... and the last step nt - 1, with the steps ``head`` (all < stride) after 0."""
+    grid = list(range(0, nt, stride))
+    if grid[-1] != nt - 1:
+        grid.append(nt - 1)
+    return np.array(grid[:1] + list(head) + grid[1:], np.int64)
+
+
+def tf_steps(nt: int, d: int, timestep: float) -> np.ndarray:
+    """The steps with a transform message: every multiple of ``d`` at most TF_PERIOD apart, and the last."""
+    return _grid(nt, d * max(1, math.ceil(TF_PERIOD / (d * timestep) - 1e-9)))
+
+
+# --------------------------------------------------------------------------------------
+# fast JSON: one % template per message, columns formatted with repr (round-trips exactly)
 # --------------------------------------------------------------------------------------
 def _q(s: str) -> str:
-    """A JSON string literal, ASCII only, safe inside a %-template."""
-    return json.dumps(s, ensure_ascii=True).replace("%", "%%")
+    """A JSON string literal, ASCII only (so never a raw newline)."""
+    return json.dumps(s, ensure_ascii=True)
 
 
 def _lit(x: float) -> str:
     return repr(float(x)) if math.isfinite(x) else "null"
 
 
-class _Template:
-    """A JSON message as literal pieces and per-step columns, formatted with one ``%`` per message.
+def _texts(V: np.ndarray) -> list:
+    """JSON texts of the columns of ``V`` (n x k), formatted with ``repr`` (exact), non-finite as null.
 
-    Columns constant over the run (bit for bit) are written into the template
-    as literals, so only what changes is formatted per step.
+    Per column: one literal when it is constant bit for bit (it goes into the
+    template), else a list of n texts. One pass of numpy over the whole matrix and
+    one ``tolist``; the per-value work is ``map(repr, ...)``.
     """
+    V = np.ascontiguousarray(V, dtype=float)
+    n, k = V.shape
+    if n == 0:
+        return ["null"] * k
+    bits = V.view(np.int64)
+    const = (bits == bits[0]).all(axis=0)
+    first = V[0].tolist()
+    out: list = [_lit(first[j]) if c else None for j, c in enumerate(const.tolist())]
+    var = np.flatnonzero(~const)
+    if var.size:
+        sub = V[:, var]
+        bad = ~np.isfinite(sub)
+        badcol = bad.any(axis=0).tolist()
+        for i, (j, col) in enumerate(zip(var.tolist(), sub.T.tolist())):
+            txt = list(map(repr, col))
+            if badcol[i]:
+                for row in np.flatnonzero(bad[:, i]).tolist():
+                    txt[row] = "null"
+            out[j] = txt
+    return out
 
-    def __init__(self):
-        self.parts: list[str] = []
-        self.cols: list[np.ndarray] = []
-        self.kinds: list[str] = []
 
-    def lit(self, s: str):
-        self.parts.append(s.replace("%", "%%") if "%" in s else s)
-        return self
+def _int_texts(*cols: np.ndarray) -> list:
+    """As `_texts` for integer columns (each (n,), n >= 1)."""
+    out = []
+    for c in cols:
+        v = c.tolist()
+        out.append(str(v[0]) if v[0] == v[-1] and (len(v) < 3 or np.all(c == v[0])) else list(map(str, v)))
+    return out
 
-    def raw(self, s: str):  # already escaped
-        self.parts.append(s)
-        return self
 
-    def num(self, col):
-        col = np.asarray(col, float)
-        if col.ndim == 0 or (col.size and np.all(col.view(np.int64) == col.view(np.int64)[0])):
-            self.parts.append(_lit(float(col.flat[0])))
-        else:
-            self.parts.append("%r")
-            self.cols.append(col)
-            self.kinds.append("r")
-        return self
+def _abs_texts(values: np.ndarray, signed: np.ndarray, signed_texts: list) -> list:
+    """JSON texts of ``values`` (n x k, a running max of |x|) reusing the texts of ``signed`` x.
 
-    def int(self, col):
-        col = np.asarray(col)
-        if col.ndim == 0:
-            self.parts.append(str(int(col)))
-        else:
-            self.parts.append("%d")
-            self.cols.append(col.astype(float))
-            self.kinds.append("d")
-        return self
-
-    def vec(self, cols):
-        """[a, b, c] of three columns."""
-        self.lit("[")
-        for i, c in enumerate(cols):
-            if i:
-                self.lit(",")
-            self.num(c)
-        return self.lit("]")
-
-    def render(self, n: int) -> list[bytes]:
-        fmt = "".join(self.parts)
-        if not self.cols:
-            b = (fmt % ()).encode()
-            return [b] * n
-        V = np.column_stack(self.cols)
-        fb = fmt.encode()
-        rows = V.tolist()
-        finite = np.isfinite(V).all(axis=1)
-        if finite.all():
-            return [fb % tuple(r) for r in rows]
-        fs = "".join("%s" if p == "%r" else p for p in self.parts).encode()
-        out = []
-        for r, ok in zip(rows, finite.tolist()):
-            if ok:
-                out.append(fb % tuple(r))
+    repr(|x|) is repr(x) without its sign, so a running maximum that is the current
+    |x| (a growing drift) costs no float formatting, and one that has not changed
+    since the previous row reuses that row's text; only the others are formatted.
+    """
+    values = np.ascontiguousarray(values, dtype=float)
+    n, k = values.shape
+    if n == 0:
+        return ["null"] * k
+    bits = values.view(np.int64)
+    const = (bits == bits[0]).all(axis=0).tolist()
+    same = ((values == np.abs(signed)) & np.isfinite(values)).T.tolist()
+    out = []
+    for j, (c, col, st) in enumerate(zip(const, values.T.tolist(), signed_texts)):
+        if c:
+            out.append(_lit(col[0]))
+            continue
+        txt = []
+        prev_v, prev_s = None, None
+        for v, eq, s in zip(col, same[j], itertools.repeat(st) if isinstance(st, str) else st):
+            if eq:
+                s = s[1:] if s[0] == "-" else s
+            elif v == prev_v:
+                s = prev_s
             else:
-                out.append(fs % tuple((_lit(x).encode() if k == "r" else x) for x, k in zip(r, self.kinds)))
-        return out
+                s = _lit(v)
+            txt.append(s)
+            prev_v, prev_s = v, s
+        out.append(txt)
+    return out
+
+
+def _render(pieces: list, n: int) -> list[bytes]:
+    """``n`` JSON messages from ``pieces``: literal text (str, ``%`` escaped) and columns (lists of n texts).
+
+    One ``%`` per message; literal pieces and constant columns are joined into the
+    template once.
+    """
+    fmt, cols = [], []
+    for p in pieces:
+        if isinstance(p, str):
+            fmt.append(p)
+        else:
+            fmt.append("%s")
+            cols.append(p)
+    fmt = "".join(fmt)
+    if not cols:
+        return [(fmt % ()).encode()] * n
+    # JSON text here never holds a raw newline: one encode for all messages, then split
+    return "\n".join([fmt % t for t in zip(*cols)]).encode().split(b"\n")
+
+
+def _qf(s: str) -> str:
+    """`_q` for a %-template."""
+    return _q(s).replace("%", "%%")
 
 
 def _quat_xyzw(R: np.ndarray) -> np.ndarray:
-    """Quaternions (... x 4) in Foxglove's x, y, z, w order of rotation matrices (... x 3 x 3); w >= 0."""
+    """Quaternions (... x 4) in Foxglove's x, y, z, w order of rotation matrices (... x 3 x 3); w >= 0.
+
+    Every entry of the symmetric matrix below is 4 q_i q_j (w, x, y, z order); its
+    column with the largest diagonal entry is q times 4 |q_i| >= 1, so it is
+    normalised without loss of precision (Shepperd's method).
+    """
     R = np.asarray(R, float)
-    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
-    tr = m00 + m11 + m22
-    cand = np.stack([tr, m00, m11, m22], axis=-1)
-    which = np.argmax(cand, axis=-1)
-    q = np.empty(R.shape[:-2] + (4,))  # w x y z
+    if R.size <= 9 * 16:  # a few matrices: plain floats are faster than numpy's per-call overhead
+        return np.array([_quat_one(m) for m in R.reshape(-1, 9).tolist()]).reshape(R.shape[:-2] + (4,))
+    m00, m01, m02 = R[..., 0, 0], R[..., 0, 1], R[..., 0, 2]
+    m10, m11, m12 = R[..., 1, 0], R[..., 1, 1], R[..., 1, 2]
+    m20, m21, m22 = R[..., 2, 0], R[..., 2, 1], R[..., 2, 2]
+    a, b, c, d = m21 - m12, m02 - m20, m10 - m01, m01 + m10
+    e, f = m02 + m20, m12 + m21
+    S = np.stack([1 + m00 + m11 + m22, a, b, c,
+                  a, 1 + m00 - m11 - m22, d, e,
+                  b, d, 1 - m00 + m11 - m22, f,
+                  c, e, f, 1 - m00 - m11 + m22], axis=-1).reshape(R.shape[:-2] + (4, 4))
+    k = np.argmax(np.diagonal(S, axis1=-2, axis2=-1), axis=-1)
+    q = np.take_along_axis(S, k[..., None, None], axis=-1)[..., 0]  # the column k: w x y z
     with np.errstate(invalid="ignore", divide="ignore"):
-        s = np.sqrt(np.maximum(1.0 + np.where(which == 0, tr, 2 * np.take_along_axis(
-            cand, which[..., None], -1)[..., 0] - tr), 0.0)) * 2
-        r21, r12 = R[..., 2, 1], R[..., 1, 2]
-        r02, r20 = R[..., 0, 2], R[..., 2, 0]
-        r10, r01 = R[..., 1, 0], R[..., 0, 1]
-        w = np.select([which == 0, which == 1, which == 2], [0.25 * s, (r21 - r12) / s, (r02 - r20) / s],
-                      (r10 - r01) / s)
-        x = np.select([which == 0, which == 1, which == 2], [(r21 - r12) / s, 0.25 * s, (r01 + r10) / s],
-                      (r02 + r20) / s)
-        y = np.select([which == 0, which == 1, which == 2], [(r02 - r20) / s, (r01 + r10) / s, 0.25 * s],
-                      (r12 + r21) / s)
-        z = np.select([which == 0, which == 1, which == 2], [(r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s],
-                      0.25 * s)
-        q[..., 0], q[..., 1], q[..., 2], q[..., 3] = w, x, y, z
-        q /= np.linalg.norm(q, axis=-1, keepdims=True)
+        q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     q = np.where(q[..., :1] < 0, -q, q)
     return q[..., [1, 2, 3, 0]]
 
 
+def _quat_one(m) -> list:
+    """`_quat_xyzw` of one rotation matrix given as 9 floats (row major), in plain Python."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
+    a, b, c, d, e, f = m21 - m12, m02 - m20, m10 - m01, m01 + m10, m02 + m20, m12 + m21
+    S = ((1 + m00 + m11 + m22, a, b, c), (a, 1 + m00 - m11 - m22, d, e), (b, d, 1 - m00 + m11 - m22, f),
+         (c, e, f, 1 - m00 - m11 + m22))
+    k = max(range(4), key=lambda i: S[i][i])  # the first of equal maxima, as np.argmax
+    w, x, y, z = S[k]
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not n > 0:
+        return [math.nan] * 4
+    if w / n < 0:
+        w, x, y, z = -w, -x, -y, -z
+    return [x / n, y / n, z / n, w / n]
+
+
 def _quat_from_x(v) -> np.ndarray:
     """x, y, z, w of the rotation taking +x onto the direction of v (identity for v = 0)."""
-    v = np.asarray(v, float)
-    n = np.linalg.norm(v)
+    vx, vy, vz = (float(c) for c in v)
+    n = math.sqrt(vx * vx + vy * vy + vz * vz)
     if not n > 0:
         return np.array([0.0, 0.0, 0.0, 1.0])
-    u = v / n
-    c = u[0]  # cos of the angle to +x
-    if c < -1 + 1e-12:
+    ux, uy, uz = vx / n, vy / n, vz / n
+    if ux < -1 + 1e-12:
         return np.array([0.0, 0.0, 1.0, 0.0])  # half turn about z
-    axis = np.cross([1.0, 0.0, 0.0], u)
-    q = np.array([axis[0], axis[1], axis[2], 1.0 + c])
-    return q / np.linalg.norm(q)
+    q = (0.0, -uz, uy, 1.0 + ux)  # axis (1, 0, 0) x u, and 1 + cos of the angle
+    m = math.sqrt(q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return np.array([0.0, q[1] / m, q[2] / m, q[3] / m])
 
 
 def _qmul(a, b):
@@ -316,6 +426,7 @@ def _qmul(a, b):
     bx, by, bz, bw = b
     return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
                      aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
+
 
 
 # --------------------------------------------------------------------------------------
@@ -334,173 +445,201 @@ def _sha256(path, cache: dict | None = None) -> str | None:
     return h
 
 
-def _simulated_stiffness(r, xfrc) -> np.ndarray:
-    """d tau / dq (nq x nq) of gravity and the loads *as simulated*.
-
-    MuJoCo gets each load as a constant ``xfrc_applied``: the force at the body's
-    centre of mass and a couple fixed in world axes (both computed at q0). At q0
-    that is the same generalised force as the force through its body point, but
-    away from q0 it is not, so the drift follows this stiffness rather than
-    ``CaseResult.K`` (the analytic d tau_eq / dq of the load at its point) when a
-    force acts off the centre of mass.
-    """
-    from analysis.wrench import Load
-    from sim.check import stiffness
-
-    arm = r.arm
-    eq = tuple(Load(ld.body, arm.bodies[ld.body].com, tuple(map(float, x[:3])), tuple(map(float, x[3:])))
-               for ld, x in zip(r.loads, xfrc))
-    if arm.nq == 0:
-        return np.zeros((0, 0))
-    return stiffness(arm, np.asarray(r.case.q, float), eq, gravity=r.case.gravity)
-
-
 class _CaseContext:
-    """Model facts for one case: integrator, MuJoCo body ids, xfrc_applied per load, frame names."""
+    """What the runs of one case share: frames, the loads' xfrc_applied (as the check applied them), poses.
 
-    def __init__(self, r, prefix: str, model_cache: dict):
-        from sim.model import prepare
-        from sim.wrenches import xfrc_applied
+    Everything comes from the `CaseResult`: the xfrc_applied rows are the check's
+    own (``load_xfrc``), and arm body i is MuJoCo body i + 1, so no model is
+    compiled here. Two steps: the constructor says which configurations it needs
+    the kinematics of (``fk_rows``: q0 and the tf rows of every run that leaves
+    q0), and `set_kinematics` takes them, so that the cases of one arm share one
+    batched FK (`_kinematics`).
+    """
 
-        case, arm = r.case, r.arm
-        key = (case.model_path, case.timestep)
-        if key not in model_cache:
-            model_cache[key] = prepare(arm, path=case.model_path, timestep=case.timestep)
-        cm = model_cache[key]
-        self.model = cm.model
-        data = mujoco.MjData(self.model)
-        data.qpos[:] = case.q
-        mujoco.mj_kinematics(self.model, data)
-        self.integrator = INTEGRATORS.get(mujoco.mjtIntegrator(self.model.opt.integrator).name,
-                                          str(self.model.opt.integrator))
-        self.xfrc = [xfrc_applied(self.model, data, (ld,))[ld.body + 1] for ld in r.loads]
-        self.xfrc_total = xfrc_applied(self.model, data, r.loads)
-        self.K_simulated = _simulated_stiffness(r, self.xfrc)
-        self.prefix = prefix
+    def __init__(self, r, prefix: str, tf_rows: dict):
+        """``tf_rows``: {run label: q at its candidate tf steps (m x nq)}."""
+        arm = r.arm
         self.r = r
+        self.prefix = prefix
+        self.integrator = INTEGRATORS.get(r.integrator, r.integrator)
+        self.xfrc = np.asarray(r.load_xfrc, float).reshape(len(r.loads), 6)
+        total: dict[int, np.ndarray] = {}
+        for ld, x in zip(r.loads, self.xfrc):  # summed in load order, as sim.wrenches.xfrc_applied does
+            b = ld.body + 1
+            total[b] = (total[b] if b in total else np.zeros(6)) + x
+        self.xfrc_total = {b: total[b] for b in sorted(total) if np.any(total[b])}
         self.body_names = [b.name for b in arm.bodies]
-        self.fk0 = fk0 = forward_kinematics(arm, np.asarray(case.q, float))
-        pts = [fk0.origins, fk0.coms] + [fk0.point(ld.body, ld.point)[None] for ld in r.loads]
-        reach = float(np.max(np.linalg.norm(np.concatenate(pts), axis=-1), initial=0.0))
+        self.joint_keys = ['{"name":' + _qf(name) for name in arm.joint_names]
+        # the frame of a load: at its point, x along the force (along the moment for a pure couple)
+        self.load_rot = [_quat_from_x(ld.force if np.any(ld.force) else ld.moment) for ld in r.loads]
+        self._scene = None
+        self._frames: dict = {}
+        # q0, then the tf rows of every run that leaves q0 (non-finite rows drawn at q0, then NaN)
+        q0 = np.asarray(r.case.q, float)
+        self._tf_rows = tf_rows
+        blocks, self._where = [q0[None, :]], {}
+        start = 1
+        for label, qt in tf_rows.items():
+            if not np.array_equal(qt.view(np.int64), np.broadcast_to(q0.view(np.int64), qt.shape)):
+                finite = np.all(np.isfinite(qt), axis=1)
+                self._where[label] = (start, len(qt), finite)
+                blocks.append(np.where(finite[:, None], qt, q0[None, :]))
+                start += len(qt)
+        self.fk_rows = np.concatenate(blocks)
+
+    def set_kinematics(self, origins, rotations, quats, coms) -> None:
+        """Body origins (R x nb x 3), rotations (R x nb x 3 x 3), their quaternions (R x nb x 4) and centres of
+        mass of ``fk_rows``: the poses of every tf frame, the reach, the wrenches message."""
+        r = self.r
+        arm = r.arm
+        R = len(self.fk_rows)
+        nb, nl = len(arm.bodies), len(r.loads)
+        pts = np.zeros((R, nl, 3))
+        for i, ld in enumerate(r.loads):
+            pts[:, i] = origins[:, ld.body] + rotations[:, ld.body] @ np.asarray(ld.point, float)
+        # the tf columns: body origins, body quaternions, load points, load rotations
+        pose = np.concatenate([origins.reshape(R, 3 * nb), quats.reshape(R, 4 * nb), pts.reshape(R, 3 * nl)]
+                              + [np.broadcast_to(x, (R, 4)) for x in self.load_rot], axis=1)
+        self.pose0 = pose[0]
+        self.load_points0 = pts[0]
+        reach = float(np.max(np.linalg.norm(np.concatenate([origins[0], coms[0], pts[0]]), axis=-1), initial=0.0))
         self.reach = max(reach, 0.1)
+        # per run: the tf rows to publish and their poses. A run whose every frame stays within TF_STILL of its
+        # pose at q0 (a holding arm: invisible in 3D) needs its transforms only at the first and the last step.
+        scale = np.ones(pose.shape[1])
+        scale[:3 * nb] = scale[7 * nb:7 * nb + 3 * nl] = self.reach
+        self.poses = {}
+        for label, qt in self._tf_rows.items():
+            m = len(qt)
+            if label in self._where:
+                a, _, finite = self._where[label]
+                P = pose[a:a + m].copy()
+                P[~finite] = np.nan
+                if not np.all(np.abs(P - self.pose0) <= TF_STILL * scale):  # NaN: moving
+                    self.poses[label] = (np.arange(m), P)
+                    continue
+            keep = np.unique(np.array([0, m - 1]))
+            self.poses[label] = (keep, np.broadcast_to(self.pose0, (len(keep), pose.shape[1])))
+        # the one wrenches message of the case (the same loads in every run)
+        self.wrenches = _json_bytes({"timestamp": {"sec": 0, "nsec": 0}, "loads": [
+            {"body": arm.bodies[ld.body].name, "mujoco_body": ld.body + 1, "point_body": list(ld.point),
+             "point_world": p.tolist(), "force": list(ld.force), "moment": list(ld.moment),
+             "xfrc_applied": {"force": x[:3].tolist(), "torque": x[3:].tolist()}}
+            for ld, x, p in zip(r.loads, self.xfrc, self.load_points0)]})
+
+
+    def frame_columns(self, label: str) -> list:
+        """Per tf frame: (its JSON text from the timestamp to translation.x, its translation and rotation columns
+        in the pose table)."""
+        nb, nl = len(self.body_names), len(self.r.loads)
+        if label in self._frames:
+            return self._frames[label]
+        frames = [(L.frame_id(self.prefix, label, b), [3 * i, 3 * i + 1, 3 * i + 2],
+                   [3 * nb + 4 * i + c for c in range(4)]) for i, b in enumerate(self.body_names)]
+        frames += [(L.frame_id(self.prefix, label, f"load{i}"), [7 * nb + 3 * i + c for c in range(3)],
+                    [7 * nb + 3 * nl + 4 * i + c for c in range(4)]) for i in range(nl)]
+        world = _qf(L.WORLD_FRAME)
+        out = self._frames[label] = [
+            ('},"parent_frame_id":' + world + ',"child_frame_id":' + _qf(fid) + ',"translation":{"x":', ip, ir)
+            for fid, ip, ir in frames]
+        return out
 
     def load_json(self) -> list[dict]:
-        arm, r, fk0 = self.r.arm, self.r, self.fk0
+        arm, r = self.r.arm, self.r
         return [{"body": arm.bodies[ld.body].name, "body_index": ld.body, "mujoco_body": ld.body + 1,
-                 "point_body": list(ld.point), "point_world_q0": fk0.point(ld.body, ld.point).tolist(),
+                 "point_body": list(ld.point), "point_world_q0": p.tolist(),
                  "force": list(ld.force), "moment": list(ld.moment),
                  "xfrc_applied": {"force": x[:3].tolist(), "torque": x[3:].tolist()}}
-                for ld, x in zip(r.loads, self.xfrc)]
+                for ld, x, p in zip(r.loads, self.xfrc, self.load_points0)]
+
+
+def _kinematics(contexts) -> None:
+    """One FK per arm for the ``fk_rows`` of all its cases, handed to each `_CaseContext`."""
+    by_arm: dict[int, list] = {}
+    for c in contexts:
+        by_arm.setdefault(id(c.r.arm), []).append(c)
+    for group in by_arm.values():
+        fk = forward_kinematics(group[0].r.arm, np.concatenate([c.fk_rows for c in group]))
+        origins, rotations, coms = np.asarray(fk.origins), np.asarray(fk.rotations), np.asarray(fk.coms)
+        quats = _quat_xyzw(rotations)
+        a = 0
+        for c in group:
+            b = a + len(c.fk_rows)
+            c.set_kinematics(origins[a:b], rotations[a:b], quats[a:b], coms[a:b])
+            a = b
 
 
 # --------------------------------------------------------------------------------------
 # messages of one run
 # --------------------------------------------------------------------------------------
-def _log_indices(nt: int, decimate: int) -> np.ndarray:
-    """Every ``decimate``-th step, the first and the last always included."""
-    idx = np.arange(0, nt, decimate)
-    if idx[-1] != nt - 1:
-        idx = np.append(idx, nt - 1)
-    return idx
+def _run_messages(ctx: _CaseContext, run, label: str, steps: np.ndarray, tf: np.ndarray, horizon: float):
+    """{kind: (log times ns, sequences, [bytes])} for the topics of one run, and the running max (nt x nq).
 
-
-def _run_messages(ctx: _CaseContext, run, label: str, idx: np.ndarray, tns: np.ndarray, horizon: float):
-    """{kind: [bytes per logged step]} for the per-step topics of one run."""
+    joint_states and drift at every logged step, tf at those of the steps ``tf``
+    (a subset of them) that `_CaseContext` keeps; sequence = simulation step.
+    """
     r = ctx.r
-    arm = r.arm
-    n = len(idx)
-    names = list(arm.joint_names)
+    names = list(r.arm.joint_names)
     nq = len(names)
-    sec = (tns // 1_000_000_000).astype(np.int64)
-    nsec = (tns % 1_000_000_000).astype(np.int64)
-    q = np.asarray(run.q, float)[idx]
-    qd = np.asarray(run.qdot, float)[idx]
-    ef = np.asarray(run.effort, float)[idx]
-    dr = np.asarray(run.drift, float)[idx]
-    with np.errstate(invalid="ignore"):
-        runmax_full = np.fmax.accumulate(np.abs(np.asarray(run.drift, float)), axis=0) if nq else \
-            np.zeros((len(run.time), 0))
-    rm = runmax_full[idx]
-    rm_all = np.max(rm, axis=1, initial=0.0) if nq else np.zeros(n)
-    time = np.asarray(run.time, float)[idx]
-    ts = lambda t: t.lit('{"sec":').int(sec).lit(',"nsec":').int(nsec).lit("}")  # noqa: E731
-
+    time_all = np.asarray(run.time, float)
+    drift_all = np.asarray(run.drift, float)
+    runmax_full = np.fmax.accumulate(np.abs(drift_all), axis=0) if nq else np.zeros((len(time_all), 0))
+    n = len(steps)
+    tns = np.rint(time_all[steps] * 1e9).astype(np.int64)
+    dr = drift_all[steps]
+    rm = runmax_full[steps]
+    # every per-step number of joint_states and drift, formatted in one pass: q, qdot, effort, time, drift
+    v = _texts(np.concatenate([np.asarray(run.q, float)[steps], np.asarray(run.qdot, float)[steps],
+                               np.asarray(run.effort, float)[steps], time_all[steps, None], dr], axis=1))
+    pos, vel, eff, tt, dt = v[:nq], v[nq:2 * nq], v[2 * nq:3 * nq], v[3 * nq], v[3 * nq + 1:]
+    rt = _abs_texts(rm, dr, dt)
+    sec, nsec, stp = _int_texts(tns // 1_000_000_000, tns % 1_000_000_000, steps)
+    stamp = ['{"timestamp":{"sec":', sec, ',"nsec":', nsec, "}"]
     out = {}
+
     # joint states (Foxglove)
-    t = _Template().lit('{"timestamp":')
-    ts(t).lit(',"joints":[')
-    for j, name in enumerate(names):
-        if j:
-            t.lit(",")
-        t.raw('{"name":' + _q(name)).lit(',"position":').num(q[:, j]).lit(',"velocity":').num(qd[:, j])
-        t.lit(',"effort":').num(ef[:, j]).lit("}")
-    t.lit("]}")
-    out[L.JOINT_STATES] = t.render(n)
+    pieces = stamp + [',"joints":[']
+    for j, key in enumerate(ctx.joint_keys):
+        pieces += [("," if j else "") + key + ',"position":', pos[j], ',"velocity":', vel[j], ',"effort":', eff[j],
+                   "}"]
+    out[L.JOINT_STATES] = (tns, steps, _render(pieces + ["]}"], n))
 
-    # drift
-    within = time <= horizon + 1e-12
-    parts = []
-    for flag in (True, False):
-        sel = np.flatnonzero(within == flag)
-        if not sel.size:
-            continue
-        t = _Template().lit('{"timestamp":{"sec":').int(sec[sel]).lit(',"nsec":').int(nsec[sel]).lit("}")
-        t.lit(',"time":').num(time[sel]).lit(',"step":').int(idx[sel]).lit(',"joints":[')
-        for j, name in enumerate(names):
-            if j:
-                t.lit(",")
-            t.raw('{"name":' + _q(name)).lit(',"drift":').num(dr[sel, j]).lit(',"max_abs":').num(rm[sel, j])
-            t.lit("}")
-        t.lit('],"max_abs":').num(rm_all[sel]).lit(',"tolerance":' + _lit(r.case.tolerance))
-        t.lit(',"within_horizon":' + ("true" if flag else "false") + "}")
-        parts.append((sel, t.render(len(sel))))
-    msgs = [b""] * n
-    for sel, rendered in parts:
-        for k, m in zip(sel.tolist(), rendered):
-            msgs[k] = m
-    out[L.DRIFT] = msgs
+    # drift: the running max texts reuse the drift's own (|x| is x without its sign)
+    pieces = stamp + [',"time":', tt, ',"step":', stp, ',"joints":[']
+    for j, key in enumerate(ctx.joint_keys):
+        pieces += [("," if j else "") + key + ',"drift":', dt[j], ',"max_abs":', rt[j], "}"]
+    pieces.append('],"max_abs":')
+    if nq == 0:
+        pieces.append("0.0")
+    else:
+        jmax = np.argmax(np.where(np.isnan(rm), -np.inf, rm), axis=1)
+        if np.all(jmax == jmax[0]) or all(isinstance(c, str) for c in rt):
+            pieces.append(rt[int(jmax[0])])
+        else:
+            cols = [c if not isinstance(c, str) else [c] * n for c in rt]
+            pieces.append([cols[j][k] for k, j in enumerate(jmax.tolist())])
+    within = time_all[steps] <= horizon + 1e-12
+    pieces += [',"tolerance":' + _lit(r.case.tolerance) + ',"within_horizon":',
+               "true" if within.all() else "false" if not within.any()
+               else ["true" if w else "false" for w in within.tolist()], "}"]
+    out[L.DRIFT] = (tns, steps, _render(pieces, n))
 
-    # body poses (batched FK on the logged, finite rows)
-    finite = np.all(np.isfinite(q), axis=1)
-    qf = np.where(finite[:, None], q, np.asarray(r.case.q, float)[None, :])
-    fk = forward_kinematics(arm, qf)
-    org = np.array(fk.origins, float)
-    quat = _quat_xyzw(fk.rotations)
-    org[~finite] = np.nan
-    quat[~finite] = np.nan
-    load_pts = np.array([fk.point(ld.body, ld.point) for ld in r.loads]).reshape(len(r.loads), n, 3)
-    load_pts[:, ~finite] = np.nan
-
-    t = _Template().lit('{"transforms":[')
-    first = True
-    frames = [(L.frame_id(ctx.prefix, label, b), org[:, i], quat[:, i]) for i, b in enumerate(ctx.body_names)]
-    for i, ld in enumerate(r.loads):
-        rot = np.broadcast_to(_quat_from_x(ld.force if np.any(ld.force) else ld.moment), (n, 4))
-        frames.append((L.frame_id(ctx.prefix, label, f"load{i}"), load_pts[i], rot))
-    for fid, p, rq in frames:
-        if not first:
-            t.lit(",")
-        first = False
-        t.lit('{"timestamp":')
-        ts(t).lit(',"parent_frame_id":' + _q(L.WORLD_FRAME) + ',"child_frame_id":').raw(_q(fid))
-        t.lit(',"translation":{"x":').num(p[:, 0]).lit(',"y":').num(p[:, 1]).lit(',"z":').num(p[:, 2])
-        t.lit('},"rotation":{"x":').num(rq[:, 0]).lit(',"y":').num(rq[:, 1]).lit(',"z":').num(rq[:, 2])
-        t.lit(',"w":').num(rq[:, 3]).lit("}}")
-    t.lit("]}")
-    out[L.TRANSFORMS] = t.render(n)
-
-    # wrenches
-    t = _Template().lit('{"timestamp":')
-    ts(t).lit(',"loads":[')
-    for i, (ld, x) in enumerate(zip(r.loads, ctx.xfrc)):
-        if i:
-            t.lit(",")
-        t.raw('{"body":' + _q(arm.bodies[ld.body].name)).lit(f',"mujoco_body":{ld.body + 1},"point_body":')
-        t.vec(ld.point).lit(',"point_world":').vec([load_pts[i][:, k] for k in range(3)])
-        t.lit(',"force":').vec(ld.force).lit(',"moment":').vec(ld.moment)
-        t.lit(',"xfrc_applied":{"force":').vec(x[:3]).lit(',"torque":').vec(x[3:]).lit("}}")
-    t.lit("]}")
-    out[L.WRENCHES] = t.render(n)
+    # body and load frames at the tf steps (poses computed for all runs of the case at once)
+    keep, P = ctx.poses[label]
+    tf = tf[keep]
+    m = len(tf)
+    pt = _texts(P)
+    if m == n:
+        tf_ns, tsec, tnsec = tns, sec, nsec
+    else:
+        tf_ns = np.rint(time_all[tf] * 1e9).astype(np.int64)
+        tsec, tnsec = _int_texts(tf_ns // 1_000_000_000, tf_ns % 1_000_000_000)
+    pieces = ['{"transforms":[']
+    for k, (head, ip, ir) in enumerate(ctx.frame_columns(label)):
+        pieces += [("," if k else "") + '{"timestamp":{"sec":', tsec, ',"nsec":', tnsec, head,
+                   pt[ip[0]], ',"y":', pt[ip[1]], ',"z":', pt[ip[2]], '},"rotation":{"x":', pt[ir[0]], ',"y":',
+                   pt[ir[1]], ',"z":', pt[ir[2]], ',"w":', pt[ir[3]], "}}"]
+    out[L.TRANSFORMS] = (tf_ns, tf, _render(pieces + ["]}"], m))
     return out, runmax_full
 
 
@@ -520,13 +659,45 @@ def _entity(frame: str, eid: str, meta: dict, **prims) -> dict:
     return e
 
 
+# placeholders in the scene text of a case, replaced per run (JSON escapes the control characters as \u00XX)
+_RUN_PREFIX, _RUN_LABEL, _LINK_COLOR = "\x01prefix\x01", "\x01run\x01", "\x01link\x01"
+_LINK_COLORS = {"analytic": (0.55, 0.6, 0.7), "claimed": (0.95, 0.55, 0.15)}
+
+
+_ENCODE = json.JSONEncoder(allow_nan=False, separators=(",", ":")).encode  # one encoder for every value
+
+
+def _json_text(obj) -> str:
+    try:  # plain values directly; numpy values, NaN and Infinity through L.jsonable (non-finite -> null)
+        return _ENCODE(obj)
+    except (TypeError, ValueError):
+        return _ENCODE(L.jsonable(obj))
+
+
+def _json_bytes(obj) -> bytes:
+    return _json_text(obj).encode()
+
+
 def _scene(ctx: _CaseContext, label: str) -> bytes:
-    """The once-only SceneUpdate: every body as lines (frame-locked to its tf frame), load arrows."""
+    """The once-only SceneUpdate of one run: every body as lines (frame-locked to its tf frame), load arrows.
+
+    The runs of a case differ only in their frames, label and link colour: the
+    scene is built once per case with placeholders for them.
+    """
+    if ctx._scene is None:
+        ctx._scene = _scene_text(ctx)
+    color = _json_text(_color(*_LINK_COLORS.get(label, _LINK_COLORS["claimed"])))
+    text = ctx._scene.replace(_json_text(_LINK_COLOR), color)
+    text = text.replace(_json_text(_RUN_PREFIX)[1:-1], _json_text(L.run_prefix(ctx.prefix, label))[1:-1])
+    return text.replace(_json_text(_RUN_LABEL), _json_text(label)).encode()
+
+
+def _scene_text(ctx: _CaseContext) -> str:
     r = ctx.r
     arm = r.arm
-    L0 = ctx.reach
-    claimed = label == "claimed"
-    link = _color(0.95, 0.55, 0.15) if claimed else _color(0.55, 0.6, 0.7)
+    L0 = float(f"{ctx.reach:.3g}")  # display sizes: 3 digits are plenty (and cheap to write)
+    label = _RUN_LABEL
+    link = _LINK_COLOR
     entities = []
     children = {i: [c for c, b in enumerate(arm.bodies) if b.parent == i] for i in range(len(arm.bodies))}
     for i, b in enumerate(arm.bodies):
@@ -549,24 +720,24 @@ def _scene(ctx: _CaseContext, label: str) -> bytes:
                                      "orientation": _IDENTITY["orientation"]},
                             "size": {"x": 0.035 * L0, "y": 0.035 * L0, "z": 0.035 * L0},
                             "color": _color(0.2, 0.2, 0.25, 0.9)})
-        entities.append(_entity(L.frame_id(ctx.prefix, label, b.name), f"body/{b.name}",
+        entities.append(_entity(f"{_RUN_PREFIX}/{b.name}", f"body/{b.name}",
                                 {"case": r.case.name, "run": label, "body": b.name, "mass_kg": b.mass},
                                 lines=lines, spheres=spheres))
-    fmax = max([float(np.linalg.norm(ld.force)) for ld in r.loads] + [1e-300])
-    mmax = max([float(np.linalg.norm(ld.moment)) for ld in r.loads] + [1e-300])
+    fmax = max([math.hypot(*ld.force) for ld in r.loads] + [1e-300])
+    mmax = max([math.hypot(*ld.moment) for ld in r.loads] + [1e-300])
     for i, ld in enumerate(r.loads):
-        f = float(np.linalg.norm(ld.force))
-        m = float(np.linalg.norm(ld.moment))
+        f = math.hypot(*ld.force)
+        m = math.hypot(*ld.moment)
         arrows, texts = [], []
         qf = _quat_from_x(ld.force if f > 0 else ld.moment)
         if f > 0:
-            length = 0.35 * L0 * f / fmax
+            length = float(f"{0.35 * L0 * f / fmax:.3g}")
             arrows.append({"pose": _IDENTITY, "shaft_length": 0.75 * length, "shaft_diameter": 0.015 * L0,
                            "head_length": 0.25 * length, "head_diameter": 0.04 * L0,
                            "color": _color(0.85, 0.1, 0.1)})
         if m > 0:
             rel = _qmul(qf * np.array([-1, -1, -1, 1.0]), _quat_from_x(ld.moment))
-            length = 0.25 * L0 * m / mmax
+            length = float(f"{0.25 * L0 * m / mmax:.3g}")
             arrows.append({"pose": {"position": _IDENTITY["position"],
                                     "orientation": dict(zip("xyzw", map(float, rel)))},
                            "shaft_length": 0.7 * length, "shaft_diameter": 0.01 * L0, "head_length": 0.3 * length,
@@ -574,11 +745,11 @@ def _scene(ctx: _CaseContext, label: str) -> bytes:
         texts.append({"pose": _IDENTITY, "billboard": True, "font_size": 14.0, "scale_invariant": True,
                       "color": _color(0.85, 0.1, 0.1),
                       "text": f"load {i} on {arm.bodies[ld.body].name}: |F| = {f:.4g} N, |M| = {m:.4g} N m"})
-        entities.append(_entity(L.frame_id(ctx.prefix, label, f"load{i}"), f"load{i}",
+        entities.append(_entity(f"{_RUN_PREFIX}/load{i}", f"load{i}",
                                 {"case": r.case.name, "run": label, "body": arm.bodies[ld.body].name,
                                  "force_N": list(ld.force), "moment_Nm": list(ld.moment)},
                                 arrows=arrows, texts=texts))
-    return json.dumps({"deletions": [], "entities": entities}, allow_nan=False, separators=(",", ":")).encode()
+    return _json_text({"deletions": [], "entities": entities})
 
 
 # --------------------------------------------------------------------------------------
@@ -592,14 +763,133 @@ def _verdict_json(v) -> dict:
 
 def _meta_strings(d: dict) -> dict[str, str]:
     """MCAP metadata values are strings: every value JSON-encoded (non-finite -> null)."""
-    return {k: json.dumps(L.jsonable(v), allow_nan=False, separators=(",", ":")) for k, v in d.items()}
+    return {k: _json_text(v) for k, v in d.items()}
 
 
+@functools.lru_cache(maxsize=None)
 def _version(pkg: str) -> str:
     try:
         return version(pkg)
     except PackageNotFoundError:
         return "unknown"
+
+
+# --------------------------------------------------------------------------------------
+# the mcap Writer, fed pre-serialised messages
+# --------------------------------------------------------------------------------------
+@functools.lru_cache(maxsize=1)
+def _mcap_writer_class():
+    from mcap.opcode import Opcode
+    from mcap.records import MessageIndex
+    from mcap.writer import Writer
+
+    class PackedMessageIndex(MessageIndex):
+        """A MessageIndex record whose entries from `BatchWriter.add_messages` are kept packed.
+
+        ``packed``: (log time, offset) pairs as little-endian uint64 bytes, in the
+        order the messages were added; ``records`` (the base class's tuples) holds
+        any added afterwards by `Writer.add_message`. ``write`` gives the bytes the
+        base class would for all of them in that order.
+        """
+
+        def __init__(self, channel_id: int):
+            super().__init__(channel_id=channel_id, records=[])
+            self.packed: list[bytes] = []
+
+        def write(self, stream):
+            stream.start_record(Opcode.MESSAGE_INDEX)
+            stream.write2(self.channel_id)
+            stream.write4(sum(map(len, self.packed)) + len(self.records) * 16)
+            for b in self.packed:
+                stream.write(b)
+            if self.records:
+                stream.write(struct.pack(f"<{2 * len(self.records)}Q",
+                                         *itertools.chain.from_iterable(self.records)))
+            stream.finish_record()
+
+    class BatchWriter(Writer):
+        """`mcap.writer.Writer` with `add_messages`: many pre-serialised messages at once.
+
+        The file is byte for byte what `Writer.add_message` once per message writes
+        (the same Message records, chunk boundaries, message indexes and statistics;
+        `tests/test_mcap_log.py` checks it): the Writer still compresses and indexes
+        every chunk and writes the summary. Only the per-message Python work (a
+        Message object, seven small writes into the chunk's buffer, the size check)
+        is done in bulk. That needs the Writer's chunk builder and statistics
+        (private attributes of mcap 1.x): without them it falls back to
+        `add_message`.
+        """
+
+        _MESSAGE = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
+
+        def add_messages(self, channels, times, sequences, datas) -> None:
+            """Messages in order: channel ids, log (= publish) times ns, sequences (arrays) and payloads."""
+            cb = getattr(self, "_Writer__chunk_builder", None)
+            st = getattr(self, "_Writer__statistics", None)
+            size = getattr(self, "_Writer__chunk_size", None)
+            finalize = getattr(self, "_Writer__maybe_finalize_chunk", None)
+            n = len(datas)
+            ch = np.asarray(channels, np.int64)
+            tt = np.asarray(times, np.int64)
+            sq = np.asarray(sequences, np.int64)
+            if n == 0:
+                return
+            if cb is None or st is None or size is None or finalize is None or not hasattr(cb, "record_writer"):
+                for c, t, s, d in zip(ch.tolist(), tt.tolist(), sq.tolist(), datas):
+                    self.add_message(c, t, d, t, s)
+                return
+            # statistics, as add_message keeps them (channel counts in order of first appearance)
+            st.message_start_time = int(tt.min()) if st.message_count == 0 else min(st.message_start_time,
+                                                                                     int(tt.min()))
+            st.message_end_time = max(st.message_end_time, int(tt.max()))
+            uniq, first, counts = np.unique(ch, return_index=True, return_counts=True)
+            for k in np.argsort(first, kind="stable").tolist():
+                st.channel_message_counts[int(uniq[k])] += int(counts[k])
+            st.message_count += n
+            # records: 31 header bytes + payload; a chunk is finished after the message that takes it past size
+            lens = np.fromiter(map(len, datas), np.int64, n) + 31
+            cum = np.cumsum(lens)
+            pack = self._MESSAGE.pack
+            i = 0
+            while i < n:
+                base = int(cum[i - 1]) if i else 0
+                pos = cb.record_writer.count
+                j = int(np.searchsorted(cum, size - pos + base, side="right"))
+                j = min(max(j, i), n - 1)
+                seg = slice(i, j + 1)
+                c_seg, t_seg = ch[seg], tt[seg]
+                t_list = t_seg.tolist()
+                heads = list(map(pack, itertools.repeat(5), (lens[seg] - 9).tolist(), c_seg.tolist(),
+                                 sq[seg].tolist(), t_list, t_list))
+                buf = [None] * (2 * len(heads))
+                buf[::2] = heads
+                buf[1::2] = datas[seg]
+                offsets = pos + cum[seg] - lens[seg] - base
+                if cb.num_messages == 0:
+                    cb.message_start_time = int(t_seg.min())
+                else:
+                    cb.message_start_time = min(cb.message_start_time, int(t_seg.min()))
+                cb.message_end_time = max(cb.message_end_time, int(t_seg.max()))
+                order = np.argsort(c_seg, kind="stable")
+                cs = c_seg[order]
+                bounds = np.flatnonzero(np.diff(cs)) + 1
+                groups = np.split(order, bounds)
+                groups.sort(key=lambda g: g[0])  # channels in order of first appearance, as add_message
+                for g in groups:
+                    c = int(c_seg[g[0]])
+                    index = cb.message_indices.get(c)
+                    if not index:
+                        index = cb.message_indices[c] = PackedMessageIndex(c)
+                    if isinstance(index, PackedMessageIndex) and not index.records:
+                        index.packed.append(np.stack([t_seg[g], offsets[g]], axis=1).astype("<u8").tobytes())
+                    else:  # entries from add_message come first: keep the order
+                        index.records.extend(zip(t_seg[g].tolist(), offsets[g].tolist()))
+                cb.num_messages += j + 1 - i
+                cb.record_writer.write(b"".join(buf))
+                finalize()
+                i = j + 1
+
+    return BatchWriter
 
 
 # --------------------------------------------------------------------------------------
@@ -611,21 +901,22 @@ def log_name(scenario, now: _dt.datetime | None = None) -> str:
     return f"{Path(scenario.path).stem}-{now.strftime('%Y%m%dT%H%M%S.%fZ')}.mcap"
 
 
-def write_log(results, *, scenario, log_dir, decimate: int = 1, claimed: bool = True, name: str | None = None,
+def write_log(results, *, scenario, log_dir, decimate=AUTO, claimed: bool = True, name: str | None = None,
               chunk_size: int = CHUNK_SIZE) -> Path:
     """Write one MCAP log of every case in ``results`` (from one scenario run); return its path.
 
-    ``decimate``: log every N-th simulation step (the first and the last always);
-    ``claimed``: also log the trajectories of the claimed torques (under
-    ``/<case>/claimed/...``). The file appears under its final name only when
-    complete: it is written as ``.<name>.partial`` in ``log_dir`` and renamed;
-    on any exception the partial file is removed and the exception re-raised.
+    ``decimate``: ``"auto"`` (about `AUTO_FRAMES` frames per run and the first steps
+    at growing spacing, see `log_steps`) or N: every N-th simulation step (the first
+    and the last always); 1 logs every step. The running maximum of |drift| in every
+    drift message, and the verdict figures in the metadata, are over every simulated
+    step whatever is logged. ``claimed``: also log the trajectories of the claimed
+    torques (under ``/<case>/claimed/...``). The file appears under its final name
+    only when complete: it is written as ``.<name>.partial`` in ``log_dir`` and
+    renamed; on any exception the partial file is removed and the exception re-raised.
     """
-    from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+    from mcap.writer import LIBRARY_IDENTIFIER, CompressionType
 
-    if isinstance(decimate, bool) or not isinstance(decimate, (int, np.integer)) or decimate < 1:
-        raise ValueError(f"decimate: must be an integer >= 1, got {decimate!r}")
-    decimate = int(decimate)
+    decimate = check_decimate(decimate)
     log_dir = Path(log_dir)
     log_dir.mkdir(parents=True, exist_ok=True)
     fname = name or log_name(scenario)
@@ -637,16 +928,18 @@ def write_log(results, *, scenario, log_dir, decimate: int = 1, claimed: bool = 
     partial = log_dir / f".{final.name}.partial"
 
     scenario_path = Path(scenario.path)
-    _HASHES.clear()
+    hashes: dict = {}
     run_meta = {
         "format": L.FORMAT,
         "time_epoch": L.TIME_EPOCH,
         "scenario_file": str(scenario_path.resolve()) if scenario_path.exists() else str(scenario_path),
-        "scenario_sha256": _sha256(scenario_path),
+        "scenario_sha256": _sha256(scenario_path, hashes),
         "mujoco_version": mujoco.__version__,
         "mcap_version": _version("mcap"),
         "eqcheck_version": _version("eqcheck"),
         "decimate": decimate,
+        "auto_frames": AUTO_FRAMES if decimate == AUTO else None,
+        "tf_period": TF_PERIOD,
         "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(),
         "cases": [r.case.name for r in results],
         "null_means": "a non-finite number (NaN or Infinity) in a message or metadata value",
@@ -654,62 +947,70 @@ def write_log(results, *, scenario, log_dir, decimate: int = 1, claimed: bool = 
 
     f = open(partial, "wb")
     try:
-        w = Writer(f, chunk_size=chunk_size, compression=CompressionType.ZSTD, enable_crcs=True,
-                   enable_data_crcs=True)
+        w = _mcap_writer_class()(f, chunk_size=chunk_size, compression=CompressionType.ZSTD, enable_crcs=True,
+                                 enable_data_crcs=True)
         w.start(profile="", library=f"eqcheck {run_meta['eqcheck_version']}; {LIBRARY_IDENTIFIER}")
-        schema_ids = {kind: w.register_schema(SCHEMAS[sname]["title"], "jsonschema",
-                                              json.dumps(SCHEMAS[sname], separators=(",", ":")).encode())
+        schema_ids = {kind: w.register_schema(SCHEMAS[sname]["title"], "jsonschema", _schema_bytes(sname))
                       for kind, sname in L.SCHEMA_NAMES.items()}
         w.add_metadata(L.RUN_METADATA, _meta_strings(run_meta))
         for p, media in _attachments(scenario_path, results):
             w.add_attachment(create_time=0, log_time=0, name=p.name, media_type=media, data=p.read_bytes())
 
-        events = []  # (log_time ns, serial, channel id, sequence, data)
-        serial = 0
+        ev_t, ev_ch, ev_seq, ev_data = [], [], [], []  # per topic of every run, concatenated then time-sorted
         taken: set[str] = set()
-        models: dict = {}
+        cases = []
         for r in results:
             prefix = L.topic_prefix(r.case.name, taken)
-            ctx = _CaseContext(r, prefix, models)
-            runs_meta = {}
+            plan = {}  # label: (run, logged steps, even spacing, tf steps)
             for label, run in (("analytic", r.analytic), ("claimed", r.claimed)):
                 if run is None or (label == "claimed" and not claimed):
                     continue
+                steps, d = log_steps(len(run.time), decimate)
+                plan[label] = (run, steps, d, tf_steps(len(run.time), d, r.case.timestep))
+            cases.append((r, prefix, plan, _CaseContext(r, prefix, {label: np.asarray(p[0].q, float)[p[3]]
+                                                                    for label, p in plan.items()})))
+        _kinematics([c[3] for c in cases])
+        for r, prefix, plan, ctx in cases:
+            runs_meta = {}
+            wrench_channel = None
+            for label, (run, steps, d, tf) in plan.items():
                 nt = len(run.time)
-                idx = _log_indices(nt, decimate)
-                tns = np.rint(np.asarray(run.time, float)[idx] * 1e9).astype(np.int64)
-                msgs, runmax = _run_messages(ctx, run, label, idx, tns, run.verdict.horizon)
-                topics = {}
-                chan = {}
-                for kind in L.PER_STEP + (L.SCENE,):
-                    tp = L.topic(prefix, label, kind)
-                    topics[kind] = tp
-                    chan[kind] = w.register_channel(tp, "json", schema_ids[kind],
-                                                    {"case": r.case.name, "run": label})
-                events.append((0, serial, chan[L.SCENE], 0, _scene(ctx, label)))
-                serial += 1
-                tl = tns.tolist()
-                steps = idx.tolist()
-                for kk, (t_ns, step) in enumerate(zip(tl, steps)):
-                    for kind in L.PER_STEP:
-                        events.append((t_ns, serial, chan[kind], step, msgs[kind][kk]))
-                        serial += 1
-                horizon_mask = np.asarray(run.time) <= run.verdict.horizon + 1e-12
+                msgs, runmax = _run_messages(ctx, run, label, steps, tf, run.verdict.horizon)
+                topics = {L.WRENCHES: L.topic(prefix, "analytic", L.WRENCHES)}  # the loads: one topic per case
+                for kind in (L.SCENE, L.WRENCHES) + L.PER_STEP + (L.TRANSFORMS,):
+                    if kind == L.WRENCHES and wrench_channel is not None:
+                        continue
+                    tp = topics[kind] = L.topic(prefix, "analytic" if kind == L.WRENCHES else label, kind)
+                    meta = {"case": r.case.name} if kind == L.WRENCHES else {"case": r.case.name, "run": label}
+                    cid = w.register_channel(tp, "json", schema_ids[kind], meta)
+                    if kind == L.SCENE:
+                        tns, seq, data = np.zeros(1, np.int64), np.zeros(1, np.int64), [_scene(ctx, label)]
+                    elif kind == L.WRENCHES:
+                        wrench_channel = cid
+                        tns, seq, data = np.zeros(1, np.int64), np.zeros(1, np.int64), [ctx.wrenches]
+                    else:
+                        tns, seq, data = msgs[kind]
+                    ev_t.append(tns)
+                    ev_ch.append(np.full(len(data), cid, np.int64))
+                    ev_seq.append(seq)
+                    ev_data.extend(data)
+                k_h = int(np.searchsorted(np.asarray(run.time), run.verdict.horizon + 1e-12, side="right"))
                 runs_meta[label] = {
                     "tau": list(run.tau), "ctrl": list(run.ctrl), "saturated": list(run.saturated),
                     "verdict": _verdict_json(run.verdict), "topics": topics, "nt": nt,
-                    "steps_logged": len(idx), "decimate": decimate,
+                    "steps_logged": len(steps), "decimate": d, "tf_steps_logged": len(msgs[L.TRANSFORMS][2]),
                     "frames": {b: L.frame_id(prefix, label, b) for b in ctx.body_names},
-                    "max_drift_per_joint": (np.max(np.abs(np.asarray(run.drift)[horizon_mask]), axis=0)
-                                            if r.arm.nq and np.any(horizon_mask) else []),
-                    "max_drift_per_joint_full": runmax[-1] if r.arm.nq else [],
+                    "max_drift_per_joint": (np.max(np.abs(np.asarray(run.drift)[:k_h]), axis=0).tolist()
+                                            if r.arm.nq and k_h else []),
+                    "max_drift_per_joint_full": runmax[-1].tolist() if r.arm.nq else [],
                 }
             w.add_metadata(L.CASE_METADATA, _meta_strings(_case_meta(r, ctx, prefix, decimate, runs_meta,
-                                                                      run_meta)))
-        events.sort()
-        add = w.add_message
-        for t_ns, _, ch, seq, data in events:
-            add(ch, t_ns, data, t_ns, seq)
+                                                                      run_meta, hashes)))
+        if ev_t:
+            t_all = np.concatenate(ev_t)
+            order = np.argsort(t_all, kind="stable")  # time order; ties keep run, then topic order
+            w.add_messages(np.concatenate(ev_ch)[order], t_all[order], np.concatenate(ev_seq)[order],
+                           [ev_data[k] for k in order.tolist()])
         w.finish()
         f.flush()
         os.fsync(f.fileno())
@@ -723,6 +1024,11 @@ def write_log(results, *, scenario, log_dir, decimate: int = 1, claimed: bool = 
             pass
         raise
     return final
+
+
+@functools.lru_cache(maxsize=None)
+def _schema_bytes(name: str) -> bytes:
+    return json.dumps(SCHEMAS[name], separators=(",", ":")).encode()
 
 
 def _attachments(scenario_path: Path, results):
@@ -742,10 +1048,7 @@ def _attachments(scenario_path: Path, results):
     return out
 
 
-_HASHES: dict = {}  # per write_log call (cleared there): model files are hashed once
-
-
-def _case_meta(r, ctx: _CaseContext, prefix: str, decimate: int, runs_meta: dict, run_meta: dict) -> dict:
+def _case_meta(r, ctx: _CaseContext, prefix: str, decimate, runs_meta: dict, run_meta: dict, hashes: dict) -> dict:
     case, arm = r.case, r.arm
     v = r.analytic.verdict if r.analytic is not None else None
     st = r.stability
@@ -754,7 +1057,7 @@ def _case_meta(r, ctx: _CaseContext, prefix: str, decimate: int, runs_meta: dict
         "topic_prefix": prefix,
         "description": case.description,
         "model_file": str(case.model_path),
-        "model_sha256": _sha256(case.model_path, _HASHES),
+        "model_sha256": _sha256(case.model_path, hashes),
         "scenario_file": run_meta["scenario_file"],
         "scenario_sha256": run_meta["scenario_sha256"],
         "mujoco_version": mujoco.__version__,
@@ -776,8 +1079,8 @@ def _case_meta(r, ctx: _CaseContext, prefix: str, decimate: int, runs_meta: dict
         "tau_claimed": None if case.tau_claimed is None else list(case.tau_claimed),
         "M": np.asarray(r.M, float).tolist(),
         "K": np.asarray(r.K, float).tolist(),
-        "K_simulated": np.asarray(ctx.K_simulated, float).tolist(),
-        "stability": {"kind": st.kind, "growth_rate": st.growth_rate,
+        "K_simulated": np.asarray(r.K_simulated, float).tolist(),
+        "stability": {"kind": st.kind, "growth_rate": st.growth_rate, "K": "K_simulated",
                       "eigenvalues": [[complex(e).real, complex(e).imag] for e in st.eigenvalues]},
         "passed": r.passed if r.analytic is not None else None,
         "verdict": _verdict_json(v) if v is not None else None,
@@ -787,7 +1090,7 @@ def _case_meta(r, ctx: _CaseContext, prefix: str, decimate: int, runs_meta: dict
             "tau": list(r.claimed.tau), "error": [a - b for a, b in zip(r.claimed.tau, r.tau_eq)],
             "verdict": _verdict_json(r.claimed.verdict)}),
         "loads": ctx.load_json(),
-        "xfrc_applied": {str(b): row.tolist() for b, row in enumerate(ctx.xfrc_total) if np.any(row)},
+        "xfrc_applied": {str(b): row.tolist() for b, row in ctx.xfrc_total.items()},
         "notes": list(r.notes),
         "decimate": decimate,
         "runs": runs_meta,

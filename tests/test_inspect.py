@@ -143,6 +143,10 @@ def test_inspect_json(log_path, capsys):
     assert set(cases) == {"hang", "reach", "slide lift"}
     reach = cases["reach"]
     assert reach["stability"]["kind"] == "unstable" and reach["stability"]["agrees_with_simulator"]
+    assert reach["stability"]["stiffness"] == "K_simulated"
+    with_k = reach["stability"]["loads_following_points"]  # the force acts off link2's centre of mass
+    assert with_k["K_difference"] > 0 and with_k["growth_rate"] != reach["stability"]["growth_rate"]
+    assert cases["hang"]["stability"]["loads_following_points"]["K_difference"] == 0
     assert reach["stability"]["growth_rate"] > 0
     assert cases["hang"]["stability"]["kind"] == "stable"
     cl = reach["runs"]["claimed"]
@@ -237,6 +241,26 @@ def test_run_writes_a_log_that_inspect_reads(tmp_path, capsys):
     d = json.loads(capsys.readouterr().out)
     assert d["meta"]["decimate"] == 5
     assert all(c["runs"]["analytic"]["steps_logged"] == 41 for c in d["cases"])
+
+
+def test_run_logs_the_auto_schedule_by_default(tmp_path, capsys):
+    from sim.mcap_log import AUTO_FRAMES, log_steps
+
+    logs = tmp_path / "logs"
+    assert main(["run", str(SCENARIO), "--log-dir", str(logs), "--duration", "0.2"]) == 0
+    capsys.readouterr()
+    (p,) = list(logs.glob("*.mcap"))
+    assert main(["inspect", str(p), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["meta"]["decimate"] == "auto" and d["meta"]["auto_frames"] == AUTO_FRAMES
+    want = len(log_steps(201, "auto")[0])
+    assert all(c["runs"]["analytic"]["steps_logged"] == want for c in d["cases"])
+    assert main(["inspect", str(p)]) == 0
+    assert f"about {AUTO_FRAMES} frames per run logged" in capsys.readouterr().out
+    for bad in ("often", "0", "-3", "1.5"):
+        assert main(["run", str(SCENARIO), "--log-dir", str(logs), "--log-every", bad]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "--log-every" in err
 
 
 def test_stability_explanations():

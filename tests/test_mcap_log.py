@@ -42,7 +42,7 @@ def results(scenario):
 def log_path(results, scenario, tmp_path_factory):
     from sim.mcap_log import write_log
 
-    return write_log(results, scenario=scenario, log_dir=tmp_path_factory.mktemp("logs"))
+    return write_log(results, scenario=scenario, log_dir=tmp_path_factory.mktemp("logs"), decimate=1)
 
 
 def _runs(r):
@@ -70,6 +70,7 @@ def test_round_trip_is_exact(results, log_path):
             assert rl.verdict["passed"] == run.verdict.passed
         # what the linear analysis needs, exactly
         assert np.array_equal(c.M, r.M) and np.array_equal(c.K, r.K)
+        assert np.array_equal(c.K_simulated, r.K_simulated)
         assert c.tau_eq.tolist() == list(r.tau_eq)
         assert c.q0.tolist() == list(r.case.q)
         assert c.joints == list(r.joints)
@@ -119,12 +120,26 @@ def test_file_validates_with_the_mcap_reader(log_path, results):
         counts = summary.statistics.channel_message_counts
         by_topic = {ch.topic: counts.get(cid, 0) for cid, ch in summary.channels.items()}
         expected = {}
+        kinds = set()
         for r in results:
             prefix = L.topic_prefix(r.case.name)
+            expected[L.topic(prefix, "analytic", L.WRENCHES)] = 1  # the loads: once per case
             for label, run in _runs(r):
+                nt = len(run.time)
                 for kind in L.PER_STEP:
-                    expected[L.topic(prefix, label, kind)] = len(run.time)
+                    expected[L.topic(prefix, label, kind)] = nt
                 expected[L.topic(prefix, label, L.SCENE)] = 1
+                # transforms at 100 Hz (every 10th step of 1 ms, and the last), or only at the first and the last
+                # step for an arm that does not visibly move
+                tf = L.topic(prefix, label, L.TRANSFORMS)
+                full = len(set(range(0, nt, 10)) | {nt - 1})
+                drift = float(np.max(np.abs(run.drift)))
+                assert by_topic[tf] in (2, full)
+                if drift == 0 or drift > 1e-3:
+                    assert by_topic[tf] == (2 if drift == 0 else full), (tf, drift)
+                kinds.add(by_topic[tf] == 2)
+                expected[tf] = by_topic[tf]
+        assert kinds == {True, False}, "both kinds of run are in the fixture"
         assert by_topic == expected
         assert summary.statistics.message_count == sum(expected.values())
         # every message, chunk CRCs checked; times simulated, never the wall clock
@@ -159,7 +174,7 @@ def test_messages_are_foxglove_shaped_and_timed(log_path, results):
     seen = {}
     with open(log_path, "rb") as f:
         for _, ch, msg in make_reader(f).iter_messages(topics=[L.topic(prefix, "analytic", k) for k in
-                                                             L.PER_STEP + (L.SCENE,)]):
+                                                             L.TOPICS]):
             body = _strict_json(msg.data)
             kind = ch.topic.rsplit("/", 1)[-1]
             if kind != L.SCENE:
@@ -239,6 +254,41 @@ def test_decimation_keeps_first_and_last(results, scenario, tmp_path):
         write_log(results, scenario=scenario, log_dir=tmp_path, decimate=0)
 
 
+def test_default_log_schedule_keeps_the_physics(results, scenario, tmp_path):
+    """decimate="auto" (write_log's and eqcheck run's default): about AUTO_FRAMES frames per run, the first steps
+    at growing spacing, the running max over every step, the exact verdict figures, the loads once per case."""
+    from mcap.reader import make_reader
+
+    from sim.mcap_log import AUTO_FRAMES, log_steps, write_log
+
+    p = write_log(results, scenario=scenario, log_dir=tmp_path)
+    log = load_log(p)
+    assert log.meta["decimate"] == "auto" and log.meta["auto_frames"] == AUTO_FRAMES
+    for r in results:
+        c = log[r.case.name]
+        assert c.meta["verdict"]["max_drift"] == r.analytic.verdict.max_drift  # judged over every step
+        assert c.meta["verdict"]["max_drift_full"] == r.analytic.verdict.max_drift_full
+        for label, run in _runs(r):
+            nt = len(run.time)
+            d = round((nt - 1) / AUTO_FRAMES)
+            rl = c.runs[label]
+            head = sorted({round(2 ** (k / 2)) for k in range(40)} & set(range(1, d)))
+            assert head[:5] == [1, 2, 3, 4, 6]
+            assert rl.step.tolist() == sorted(set(range(0, nt, d)) | set(head) | {nt - 1})
+            assert rl.step.tolist() == log_steps(nt, "auto")[0].tolist()
+            assert AUTO_FRAMES <= len(rl.step) <= AUTO_FRAMES + len(head) + 2
+            assert np.array_equal(rl.q, run.q[rl.step]) and np.array_equal(rl.drift, run.drift[rl.step])
+            full = np.maximum.accumulate(np.abs(run.drift), axis=0)
+            assert np.array_equal(rl.max_abs, full[rl.step]), "running max covers the unlogged steps too"
+            assert np.array_equal(rl.max_abs[-1], np.max(np.abs(run.drift), axis=0))
+            assert c.runs[label].meta["max_drift_per_joint_full"] == np.max(np.abs(run.drift), axis=0).tolist()
+    with open(p, "rb") as f:
+        summary = make_reader(f).get_summary()
+    wrenches = [cid for cid, ch in summary.channels.items() if ch.topic.endswith("/wrenches")]
+    assert len(wrenches) == len(results), "the loads: one topic per case"
+    assert all(summary.statistics.channel_message_counts[cid] == 1 for cid in wrenches), "and one message"
+
+
 def test_non_finite_values_are_null(results, scenario, tmp_path):
     from mcap.reader import make_reader
 
@@ -255,33 +305,37 @@ def test_non_finite_values_are_null(results, scenario, tmp_path):
         for _, ch, msg in make_reader(f, validate_crcs=True).iter_messages():
             _strict_json(msg.data)  # valid JSON everywhere
     log = load_log(p)
-    rl = log[r.case.name].analytic
-    assert np.isnan(rl.q[5:, 0]).all() and np.isnan(rl.drift[5:, 0]).all()
-    assert np.array_equal(rl.q[:5], q[:5]) and np.array_equal(rl.q[:, 1], q[:, 1])
+    rl = log[r.case.name].analytic  # the default (auto) schedule: steps 0..4 are all logged
+    late = rl.step >= 5
+    assert late.any() and np.isnan(rl.q[late, 0]).all() and np.isnan(rl.drift[late, 0]).all()
+    assert rl.step[:5].tolist() == [0, 1, 2, 3, 4]
+    assert np.array_equal(rl.q[~late], q[:5]) and np.array_equal(rl.q[:, 1], q[rl.step, 1])
 
 
 def test_interrupted_write_leaves_no_complete_looking_file(results, scenario, tmp_path, monkeypatch):
-    from mcap.writer import Writer
+    import zstandard
 
     from sim.mcap_log import write_log
 
-    original = Writer.add_message
+    original = zstandard.compress
     calls = {"n": 0}
     during = {}
 
-    def failing(self, *a, **k):
+    def failing(*a, **k):  # the crash comes while compressing the third chunk: two are on disk
         calls["n"] += 1
-        if calls["n"] == 500:
+        if calls["n"] == 3:
             during["files"] = sorted(x.name for x in tmp_path.iterdir())
             partial = next(tmp_path.iterdir())
+            during["size"] = partial.stat().st_size
             with pytest.raises(InputError):
                 load_log(partial)  # the file being written does not read as a log
             raise RuntimeError("simulated crash mid-write")
-        return original(self, *a, **k)
+        return original(*a, **k)
 
-    monkeypatch.setattr(Writer, "add_message", failing)
+    monkeypatch.setattr(zstandard, "compress", failing)
     with pytest.raises(RuntimeError, match="simulated crash"):
-        write_log(results, scenario=scenario, log_dir=tmp_path)
+        write_log(results, scenario=scenario, log_dir=tmp_path, decimate=1, chunk_size=32 * 1024)
+    assert calls["n"] == 3 and during["size"] > 2 * 4096, "the crash came mid-write, after two chunks"
     assert len(during["files"]) == 1
     name = during["files"][0]
     assert name.startswith(".") and name.endswith(".mcap.partial")
@@ -361,13 +415,18 @@ def test_not_an_mcap_or_not_ours(tmp_path, results, scenario):
 # -- analyses from the stored M and K ------------------------------------------------------------------------------
 def test_stability_recomputed_from_log_agrees_with_simulator(log_path, results):
     log = load_log(log_path)
-    kinds = set()
+    kinds, differs = set(), set()
     for r in results:
-        st = stability(log[r.case.name].M, log[r.case.name].K)
+        # the simulator judges with the stiffness of the loads as MuJoCo applies them (constant xfrc_applied)
+        st = stability(log[r.case.name].M, log[r.case.name].K_simulated)
         assert st.kind == r.stability.kind
         assert st.growth_rate == pytest.approx(r.stability.growth_rate, rel=1e-9, abs=1e-12)
         kinds.add(st.kind)
+        # with K (the loads following their points) a case with a force off its body's centre of mass differs
+        st_k = stability(log[r.case.name].M, log[r.case.name].K)
+        differs.add(abs(st_k.growth_rate - st.growth_rate) > 1e-3 * max(st.growth_rate, 1.0))
     assert kinds == {"stable", "unstable"}
+    assert differs == {True, False}, "the fixture tells K and K_simulated apart"
     assert stability(np.eye(2), np.zeros((2, 2))).kind == "marginal"
     assert stability(np.eye(1), -4 * np.eye(1)).growth_rate == pytest.approx(2.0)
 
@@ -383,9 +442,70 @@ def test_rotation_to_foxglove_quaternion():
     R = np.array([quat_to_mat(q) for q in qs])
     got = _quat_xyzw(R)
     want = qs[:, [1, 2, 3, 0]]
+    one_by_one = np.array([_quat_xyzw(m[None])[0] for m in R])  # the plain-float path for few matrices
+    assert np.abs(one_by_one - got).max() < 1e-15
     err = np.minimum(np.abs(got - want).max(axis=1), np.abs(got + want).max(axis=1))
     assert err.max() < 1e-9
     for v in ([1, 0, 0], [0, 2, 0], [-3, 0, 0], [1, -1, 2]):
         x, y, z, w = _quat_from_x(v)
         rot = quat_to_mat([w, x, y, z])
         np.testing.assert_allclose(rot[:, 0], np.asarray(v) / np.linalg.norm(v), atol=1e-12)
+
+
+# -- the batch writer: byte for byte what mcap's own Writer writes ---------------------------------------------------
+def _write_both(messages, calls, **options):
+    """The same file through Writer.add_message per message and through BatchWriter.add_messages in batches."""
+    import io
+
+    from mcap.writer import CompressionType, Writer
+
+    from sim.mcap_log import _mcap_writer_class
+
+    out = []
+    for batch in (False, True):
+        buf = io.BytesIO()
+        w = (_mcap_writer_class() if batch else Writer)(buf, compression=CompressionType.ZSTD, enable_crcs=True,
+                                                       enable_data_crcs=True, **options)
+        w.start(profile="", library="test")
+        sid = w.register_schema("s", "jsonschema", b"{}")
+        for c in range(7):
+            w.register_channel(f"/c{c}", "json", sid, {"k": str(c)})
+        for kind, lo, hi in calls:
+            part = messages[lo:hi]
+            if kind == "meta":
+                w.add_metadata("m", {"a": "b"})
+            elif batch and kind == "batch":
+                w.add_messages([m[0] for m in part], [m[1] for m in part], [m[2] for m in part],
+                               [m[3] for m in part])
+            else:
+                for c, t, s, d in part:
+                    w.add_message(c, t, d, t, s)
+        w.finish()
+        out.append(buf.getvalue())
+    return out
+
+
+def test_batch_writer_writes_what_add_message_writes():
+    from mcap.reader import make_reader
+
+    rng = np.random.default_rng(7)
+    n = 3000
+    times = np.sort(rng.integers(0, 10**9, n))
+    times[100:120] = times[100]  # ties
+    messages = [(int(rng.integers(1, 8)), int(t), int(rng.integers(0, 2**32)), bytes(rng.integers(32, 127, int(
+        rng.integers(0, 300))).astype(np.uint8))) for t in times]
+    messages[1500] = (3, messages[1500][1], 0, b"x" * 5000)  # one message larger than a chunk
+    calls = [("batch", 0, 1000), ("single", 1000, 1010), ("meta", 0, 0), ("batch", 1010, 2000),
+             ("single", 2000, 2001), ("batch", 2001, n)]
+    plain, batched = _write_both(messages, calls, chunk_size=4096)
+    assert batched == plain
+    import io
+
+    summary = make_reader(io.BytesIO(batched), validate_crcs=True).get_summary()
+    assert len(summary.chunk_indexes) > 20 and summary.statistics.message_count == n
+    got = [(ch.id, m.log_time, m.sequence, m.data)
+           for _, ch, m in make_reader(io.BytesIO(batched), validate_crcs=True).iter_messages(log_time_order=False)]
+    assert got == messages
+    # without chunks (the batch path needs the chunk builder) it falls back to add_message: the same file again
+    plain, batched = _write_both(messages[:200], [("batch", 0, 200)], use_chunking=False)
+    assert batched == plain
