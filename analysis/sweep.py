@@ -44,7 +44,6 @@ from analysis.kinematics import topology
 from analysis.wrench import Load
 from models.arm import PRISMATIC, ArmModel
 from models.errors import InputError
-from models.transforms import quat_to_mat
 
 __all__ = [
     "Axis",

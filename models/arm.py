@@ -189,6 +189,14 @@ class ArmModel:
         known = [b.name for b in self.bodies] + [p.name for b in self.bodies for p in b.parts]
         raise ValueError(f"unknown body or part {name!r}; known: {sorted(set(known))}")
 
+    def moves(self, index: int) -> bool:
+        """True when body ``index`` is moved by a joint (its own or an ancestor's); False if welded to the world."""
+        while index >= 0:
+            if self.bodies[index].joints:
+                return True
+            index = self.bodies[index].parent
+        return False
+
     def parent_of_joint(self, index: int) -> int:
         """Index of the body the joint's body hangs from (-1 = world)."""
         return self.bodies[self.joint_bodies[index]].parent

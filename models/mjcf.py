@@ -16,7 +16,7 @@ import numpy as np
 
 from models.arm import PRISMATIC, REVOLUTE, ArmModel, Body, Geometry, Joint, Motor, PartFrame
 from models.errors import InputError
-from models.transforms import mat_to_quat, quat_to_mat
+from models.transforms import quat_to_mat
 
 VISUAL_CLASS = "visual"
 _GEOM = {

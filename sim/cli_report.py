@@ -6,7 +6,6 @@ Registered by `sim.cli` (it imports this module and calls `register`).
 from __future__ import annotations
 
 import shlex
-from pathlib import Path
 
 
 def register(subparsers) -> None:

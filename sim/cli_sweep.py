@@ -190,8 +190,6 @@ def _client(address: str | None):
 
 
 def cmd_sweep(args) -> int:
-    import numpy as np
-
     from analysis.sweep import Payload, make_spec, sweep
     from analysis.wrench import resolve_load
     from models.mjcf import load_arm

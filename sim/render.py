@@ -333,7 +333,6 @@ def _render_job(job: dict, model, rend, arm, *, width: int, height: int) -> None
         raise ValueError(f"pose has {len(q)} values, model has nq = {model.nq}")
     data.qpos[:] = q
     mujoco.mj_forward(model, data)
-    nb = len(arm.bodies)
     # joint axes in world (MuJoCo's xaxis), kinds from the arm
     rev, pri = [], []
     for j in range(model.njnt):
@@ -352,7 +351,7 @@ def _render_job(job: dict, model, rend, arm, *, width: int, height: int) -> None
         p = data.xpos[b] + data.xmat[b].reshape(3, 3) @ np.asarray(ld["point"], float)
         com = data.xipos[b].copy()
         loads.append((p, np.asarray(ld["force"], float), np.asarray(ld["moment"], float), ld.get("label", ""), com))
-    moving = [i + 1 for i, b in enumerate(arm.bodies) if _moves(arm, i) and b.mass > 0]
+    moving = [i + 1 for i, b in enumerate(arm.bodies) if arm.moves(i) and b.mass > 0]
     coms = [(data.xipos[b].copy(), arm.bodies[b - 1].mass) for b in moving]
     weights = [(c, m * gvec) for c, m in coms] if job["gravity"] and np.linalg.norm(gvec) > 0 else []
 
@@ -468,15 +467,6 @@ def _render_job(job: dict, model, rend, arm, *, width: int, height: int) -> None
 
     _compose(job, img, width, height, pix=pix, arrows=arrows, rings=rings, coms=coms, weights=weights,
              fscale=fscale, half_w=half_w, gdir=(float(gvec @ right), float(gvec @ up)), n=n)
-
-
-def _moves(arm, i: int) -> bool:
-    """True when body i (or an ancestor) has a joint."""
-    while i >= 0:
-        if arm.bodies[i].joints:
-            return True
-        i = arm.bodies[i].parent
-    return False
 
 
 def _geom_half_extent(model, gi, R, right, up):

@@ -87,6 +87,21 @@ def slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("_") or "case"
 
 
+def load_names(case_notes, loads) -> list[str]:
+    """Display names of a case's loads: the notes' names where given, else F1, F2 ... / M1, M2 ..."""
+    names, nf, nm = [], 0, 0
+    for k, ld in enumerate(loads):
+        if case_notes and k < len(case_notes.loads):
+            names.append(case_notes.loads[k])
+        elif any(ld.force):
+            nf += 1
+            names.append(f"F{nf}")
+        else:
+            nm += 1
+            names.append(f"M{nm}")
+    return names
+
+
 def _is_prismatic(arm) -> list[bool]:
     return [j.kind == PRISMATIC for j in arm.joints]
 
@@ -275,7 +290,7 @@ class ModelView:
 
 
 def model_view(arm, length: float) -> ModelView:
-    moving = [i for i, b in enumerate(arm.bodies) if _moves(arm, i)]
+    moving = [i for i, b in enumerate(arm.bodies) if arm.moves(i)]
     g = float(np.linalg.norm(arm.gravity))
     return ModelView(
         name=arm.name, bodies=[arm.bodies[i].name for i in moving],
@@ -301,14 +316,6 @@ def _xmax(body, length: float):
             x = g.pos[0] + g.size[0]
         best = x if best is None else max(best, x)
     return None if best is None else best / length
-
-
-def _moves(arm, i: int) -> bool:
-    while i >= 0:
-        if arm.bodies[i].joints:
-            return True
-        i = arm.bodies[i].parent
-    return False
 
 
 @dataclass
@@ -464,17 +471,9 @@ def case_view(sc: Scenario, r, notes: Notes | None) -> CaseView:
     split = None if implied is None else [None if i is None else g + i for g, i in zip(grav, implied)]
 
     # loads: points, names, levers, Jacobians
-    points, levers, x_for, jacs, names = [], [], [], [], []
-    nf = nm = 0
-    for k, (spec, ld) in enumerate(zip(case.loads, r.loads)):
-        if cn and k < len(cn.loads):
-            names.append(cn.loads[k])
-        elif any(ld.force):
-            nf += 1
-            names.append(f"F{nf}")
-        else:
-            nm += 1
-            names.append(f"M{nm}")
+    points, levers, x_for, jacs = [], [], [], []
+    names = load_names(cn, r.loads)
+    for spec, ld in zip(case.loads, r.loads):
         points.append(None if spec.point is None else [x / L for x in spec.point])
         _, ppos, prot = arm.locate(spec.body)
         direction = prot[:, 0]
@@ -781,7 +780,6 @@ def _sim_cell(v: CaseView) -> str:
 def _holds_cell(v: CaseView, src: str) -> str:
     if v.claimed is None:
         return "nothing stated"
-    d = v.decimals
     parts = []
     stated_j = [c is not None for c in v.claimed]
     missing = [v.joints[j] for j, s in enumerate(stated_j) if not s]
@@ -1096,17 +1094,7 @@ def pose_jobs(entries: list[Entry], out_dir: Path) -> tuple[list, dict]:
         for r in e.results:
             key = case_key(sc, r.case.name)
             cn = e.notes.cases.get(r.case.name) if e.notes else None
-            names = []
-            nf = nm = 0
-            for k, ld in enumerate(r.loads):
-                if cn and k < len(cn.loads):
-                    names.append(cn.loads[k])
-                elif any(ld.force):
-                    nf += 1
-                    names.append(f"F{nf}")
-                else:
-                    nm += 1
-                    names.append(f"M{nm}")
+            names = load_names(cn, r.loads)
             marks = tuple(LoadMark(ld.body, tuple(ld.point), tuple(ld.force), tuple(ld.moment), n)
                           for ld, n in zip(r.loads, names))
             pri = _is_prismatic(r.arm)
