@@ -154,7 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--tolerance", type=float, help="largest |q(t) - q0| allowed, rad or m (overrides the scenario)")
     r.add_argument("--log-dir", default="logs", help="directory for the MCAP log (default: logs/)")
     r.add_argument("--log-every", default="auto", metavar="N",
-                   help="log every N-th step (1 = every step); default 'auto': about 50 evenly spaced frames per "
+                   help="log every N-th step (1 = every step); default 'auto': about 25 evenly spaced frames per "
                         "run plus its first steps at growing spacing (the running max drift and the verdict "
                         "figures are over every step whatever is logged)")
     r.add_argument("--no-log", action="store_true", help="do not write an MCAP log")

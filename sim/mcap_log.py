@@ -29,7 +29,7 @@ topic                      schema                      content
 =========================  ==========================  ======================================
 
 Logged steps (`log_steps`): ``decimate="auto"`` (the default, and ``eqcheck run``'s)
-about 50 evenly spaced frames per run plus the first steps at growing spacing;
+about 25 evenly spaced frames per run plus the first steps at doubling spacing;
 an integer N every N-th step (1: every step). Times are simulated time in integer
 nanoseconds, t = 0 == 0 ns (the Unix epoch), never the wall clock
 (`analysis.drift_log.TIME_EPOCH`). Messages are JSON (floats written with
@@ -199,8 +199,8 @@ SCHEMAS = {
 INTEGRATORS = {"EULER": "Euler", "RK4": "RK4", "IMPLICIT": "implicit", "IMPLICITFAST": "implicitfast"}
 
 AUTO = "auto"
-AUTO_FRAMES = 50  # decimate="auto": about this many evenly spaced frames per run (see `log_steps`)
-HEAD_RATIO = 2 ** 0.5  # decimate="auto": the first steps at spacing growing by this factor
+AUTO_FRAMES = 25  # decimate="auto": about this many evenly spaced frames per run (see `log_steps`)
+HEAD_RATIO = 2.0  # decimate="auto": the first steps at spacing doubling (1, 2, 4, 8, ...)
 TF_PERIOD = 0.01  # s: transforms at most every 10 ms of simulated time (100 Hz; Foxglove interpolates them)
 TF_STILL = 1e-6  # a run whose frames all stay this close to their q0 pose (x the reach; quaternion units) is still
 
@@ -221,12 +221,20 @@ def log_steps(nt: int, decimate) -> tuple[np.ndarray, int]:
     """The logged steps of a run of ``nt`` states (steps 0 .. nt - 1) and their even spacing.
 
     An integer ``decimate`` N: every N-th step, the last always. ``"auto"``: every
-    d-th step with d = round((nt - 1) / AUTO_FRAMES) (about 50 frames per run,
-    whatever its duration and timestep), plus the steps before d at a spacing
-    growing by sqrt(2) (1, 2, 3, 4, 6, 8, 11, 16, ...): a torque error first shows
+    d-th step with d = round((nt - 1) / AUTO_FRAMES) (about 25 frames per run,
+    whatever its duration and timestep), plus the steps before d at doubling
+    spacing (1, 2, 4, 8, 16, ...): a torque error first shows
     as a drift growing like t^2 from rest, and these early samples are the ones the
     residual-torque estimate (`analysis.drift_log.residual_torque`) can fit before
     the drift leaves the linear range, at any size of the error.
+
+    Why 25 frames: the drift from a holding pose is smooth on the time scale of the
+    fastest linear mode, 1/w with w^2 the largest |eigenvalue| of M^-1 K (0.2 to
+    0.5 s for the seed arms), so 25 frames of a 2 s run (3 to 6 per 1/w) draw it,
+    and Foxglove interpolates the transforms between them; what needs every step
+    is exact whatever is logged (the running max of |drift| in each drift message,
+    the verdict figures in the metadata). It keeps writing the log at about a
+    quarter of the check's time (``benchmarks/bench_logging.py``).
     """
     if nt <= 0:
         return np.zeros(0, np.int64), 1
@@ -266,33 +274,42 @@ def _lit(x: float) -> str:
     return repr(float(x)) if math.isfinite(x) else "null"
 
 
-def _texts(V: np.ndarray) -> list:
-    """JSON texts of the columns of ``V`` (n x k), formatted with ``repr`` (exact), non-finite as null.
+def _texts_batch(V: np.ndarray) -> list:
+    """JSON texts of the columns of each matrix of ``V`` (R x n x k): repr (exact), non-finite as null.
 
-    Per column: one literal when it is constant bit for bit (it goes into the
-    template), else a list of n texts. One pass of numpy over the whole matrix and
-    one ``tolist``; the per-value work is ``map(repr, ...)``.
+    Per matrix and column: one literal when the column is constant bit for bit
+    (it goes into the template), else a list of n texts. A few numpy passes and one
+    ``tolist`` for the whole stack; the per-value work is ``map(repr, ...)``.
     """
     V = np.ascontiguousarray(V, dtype=float)
-    n, k = V.shape
+    R, n, k = V.shape
     if n == 0:
-        return ["null"] * k
+        return [["null"] * k for _ in range(R)]
     bits = V.view(np.int64)
-    const = (bits == bits[0]).all(axis=0)
-    first = V[0].tolist()
-    out: list = [_lit(first[j]) if c else None for j, c in enumerate(const.tolist())]
-    var = np.flatnonzero(~const)
-    if var.size:
-        sub = V[:, var]
-        bad = ~np.isfinite(sub)
-        badcol = bad.any(axis=0).tolist()
-        for i, (j, col) in enumerate(zip(var.tolist(), sub.T.tolist())):
-            txt = list(map(repr, col))
-            if badcol[i]:
-                for row in np.flatnonzero(bad[:, i]).tolist():
-                    txt[row] = "null"
-            out[j] = txt
+    const = (bits == bits[:, :1]).all(axis=1).tolist()
+    first = V[:, 0].tolist()
+    bad = ~np.isfinite(V)
+    badcol = bad.any(axis=1).tolist()
+    cols = V.transpose(0, 2, 1).tolist()
+    out = []
+    for r in range(R):
+        row = []
+        for j, (c, b) in enumerate(zip(const[r], badcol[r])):
+            if c:
+                row.append(_lit(first[r][j]))
+                continue
+            txt = list(map(repr, cols[r][j]))
+            if b:
+                for i in np.flatnonzero(bad[r, :, j]).tolist():
+                    txt[i] = "null"
+            row.append(txt)
+        out.append(row)
     return out
+
+
+def _texts(V: np.ndarray) -> list:
+    """`_texts_batch` of one matrix (n x k)."""
+    return _texts_batch(np.asarray(V, dtype=float)[None])[0]
 
 
 def _int_texts(*cols: np.ndarray) -> list:
@@ -304,37 +321,42 @@ def _int_texts(*cols: np.ndarray) -> list:
     return out
 
 
-def _abs_texts(values: np.ndarray, signed: np.ndarray, signed_texts: list) -> list:
-    """JSON texts of ``values`` (n x k, a running max of |x|) reusing the texts of ``signed`` x.
+def _abs_texts_batch(values: np.ndarray, signed: np.ndarray, signed_texts: list) -> list:
+    """JSON texts of ``values`` (R x n x k, running maxima of |x|) reusing the texts of ``signed`` x.
 
     repr(|x|) is repr(x) without its sign, so a running maximum that is the current
     |x| (a growing drift) costs no float formatting, and one that has not changed
     since the previous row reuses that row's text; only the others are formatted.
+    ``signed_texts``: per matrix, the `_texts_batch` of ``signed``.
     """
     values = np.ascontiguousarray(values, dtype=float)
-    n, k = values.shape
+    R, n, k = values.shape
     if n == 0:
-        return ["null"] * k
+        return [["null"] * k for _ in range(R)]
     bits = values.view(np.int64)
-    const = (bits == bits[0]).all(axis=0).tolist()
-    same = ((values == np.abs(signed)) & np.isfinite(values)).T.tolist()
+    const = (bits == bits[:, :1]).all(axis=1).tolist()
+    same = ((values == np.abs(signed)) & np.isfinite(values)).transpose(0, 2, 1).tolist()
+    cols = values.transpose(0, 2, 1).tolist()
     out = []
-    for j, (c, col, st) in enumerate(zip(const, values.T.tolist(), signed_texts)):
-        if c:
-            out.append(_lit(col[0]))
-            continue
-        txt = []
-        prev_v, prev_s = None, None
-        for v, eq, s in zip(col, same[j], itertools.repeat(st) if isinstance(st, str) else st):
-            if eq:
-                s = s[1:] if s[0] == "-" else s
-            elif v == prev_v:
-                s = prev_s
-            else:
-                s = _lit(v)
-            txt.append(s)
-            prev_v, prev_s = v, s
-        out.append(txt)
+    for r in range(R):
+        row = []
+        for j, (c, col, st) in enumerate(zip(const[r], cols[r], signed_texts[r])):
+            if c:
+                row.append(_lit(col[0]))
+                continue
+            txt = []
+            prev_v, prev_s = None, None
+            for v, eq, s in zip(col, same[r][j], itertools.repeat(st) if isinstance(st, str) else st):
+                if eq:
+                    s = s[1:] if s[0] == "-" else s
+                elif v == prev_v:
+                    s = prev_s
+                else:
+                    s = _lit(v)
+                txt.append(s)
+                prev_v, prev_s = v, s
+            row.append(txt)
+        out.append(row)
     return out
 
 
@@ -344,14 +366,8 @@ def _render(pieces: list, n: int) -> list[bytes]:
     One ``%`` per message; literal pieces and constant columns are joined into the
     template once.
     """
-    fmt, cols = [], []
-    for p in pieces:
-        if isinstance(p, str):
-            fmt.append(p)
-        else:
-            fmt.append("%s")
-            cols.append(p)
-    fmt = "".join(fmt)
+    fmt = "".join([p if p.__class__ is str else "%s" for p in pieces])
+    cols = [p for p in pieces if p.__class__ is not str]
     if not cols:
         return [(fmt % ()).encode()] * n
     # JSON text here never holds a raw newline: one encode for all messages, then split
@@ -518,7 +534,7 @@ class _CaseContext:
                 if not np.all(np.abs(P - self.pose0) <= TF_STILL * scale):  # NaN: moving
                     self.poses[label] = (np.arange(m), P)
                     continue
-            keep = np.unique(np.array([0, m - 1]))
+            keep = np.array([0, m - 1] if m > 1 else [0])
             self.poses[label] = (keep, np.broadcast_to(self.pose0, (len(keep), pose.shape[1])))
         # the one wrenches message of the case (the same loads in every run)
         self.wrenches = _json_bytes({"timestamp": {"sec": 0, "nsec": 0}, "loads": [
@@ -572,75 +588,97 @@ def _kinematics(contexts) -> None:
 # --------------------------------------------------------------------------------------
 # messages of one run
 # --------------------------------------------------------------------------------------
-def _run_messages(ctx: _CaseContext, run, label: str, steps: np.ndarray, tf: np.ndarray, horizon: float):
-    """{kind: (log times ns, sequences, [bytes])} for the topics of one run, and the running max (nt x nq).
+def _run_messages(items: list) -> list:
+    """Messages of many runs: ``items`` [(ctx, run, label, steps, tf)], all with the same steps, tf steps, time
+    grid and number of joints. Returns per item ({kind: (log times ns, sequences, [bytes])}, running max of |drift|
+    (nt x nq) skipping NaN as in the messages, and propagating NaN as the metadata's max drift).
 
     joint_states and drift at every logged step, tf at those of the steps ``tf``
     (a subset of them) that `_CaseContext` keeps; sequence = simulation step.
+    Every number of all the runs is formatted in a few vectorised passes.
     """
-    r = ctx.r
-    names = list(r.arm.joint_names)
-    nq = len(names)
-    time_all = np.asarray(run.time, float)
-    drift_all = np.asarray(run.drift, float)
-    runmax_full = np.fmax.accumulate(np.abs(drift_all), axis=0) if nq else np.zeros((len(time_all), 0))
+    ctx0, run0, _, steps, tf_all = items[0]
+    nq = len(ctx0.r.arm.joint_names)
     n = len(steps)
+    time_all = np.asarray(run0.time, float)
     tns = np.rint(time_all[steps] * 1e9).astype(np.int64)
-    dr = drift_all[steps]
-    rm = runmax_full[steps]
-    # every per-step number of joint_states and drift, formatted in one pass: q, qdot, effort, time, drift
-    v = _texts(np.concatenate([np.asarray(run.q, float)[steps], np.asarray(run.qdot, float)[steps],
-                               np.asarray(run.effort, float)[steps], time_all[steps, None], dr], axis=1))
-    pos, vel, eff, tt, dt = v[:nq], v[nq:2 * nq], v[2 * nq:3 * nq], v[3 * nq], v[3 * nq + 1:]
-    rt = _abs_texts(rm, dr, dt)
+    drift_full = np.abs(np.stack([np.asarray(run.drift, float) for _, run, _, _, _ in items]))  # R x nt x nq
+    runmax_full = np.fmax.accumulate(drift_full, axis=1)  # the messages' running max: NaN (diverged) skipped
+    maxabs = np.maximum.accumulate(drift_full, axis=1)  # the metadata's max |drift| so far: NaN once diverged
+    dr = np.stack([np.asarray(run.drift, float)[steps] for _, run, _, _, _ in items])
+    rm = runmax_full[:, steps]
+    # q, qdot, effort, time, drift of every run: R x n x (4 nq + 1)
+    V = np.concatenate([np.stack([np.asarray(run.q, float)[steps] for _, run, _, _, _ in items]),
+                        np.stack([np.asarray(run.qdot, float)[steps] for _, run, _, _, _ in items]),
+                        np.stack([np.asarray(run.effort, float)[steps] for _, run, _, _, _ in items]),
+                        np.broadcast_to(time_all[steps][None, :, None], (len(items), n, 1)), dr], axis=2)
+    texts = _texts_batch(V)
+    rts = _abs_texts_batch(rm, dr, [t[3 * nq + 1:] for t in texts])
     sec, nsec, stp = _int_texts(tns // 1_000_000_000, tns % 1_000_000_000, steps)
     stamp = ['{"timestamp":{"sec":', sec, ',"nsec":', nsec, "}"]
-    out = {}
-
-    # joint states (Foxglove)
-    pieces = stamp + [',"joints":[']
-    for j, key in enumerate(ctx.joint_keys):
-        pieces += [("," if j else "") + key + ',"position":', pos[j], ',"velocity":', vel[j], ',"effort":', eff[j],
-                   "}"]
-    out[L.JOINT_STATES] = (tns, steps, _render(pieces + ["]}"], n))
-
-    # drift: the running max texts reuse the drift's own (|x| is x without its sign)
-    pieces = stamp + [',"time":', tt, ',"step":', stp, ',"joints":[']
-    for j, key in enumerate(ctx.joint_keys):
-        pieces += [("," if j else "") + key + ',"drift":', dt[j], ',"max_abs":', rt[j], "}"]
-    pieces.append('],"max_abs":')
-    if nq == 0:
-        pieces.append("0.0")
-    else:
-        jmax = np.argmax(np.where(np.isnan(rm), -np.inf, rm), axis=1)
-        if np.all(jmax == jmax[0]) or all(isinstance(c, str) for c in rt):
-            pieces.append(rt[int(jmax[0])])
+    jmax = np.argmax(np.where(np.isnan(rm), -np.inf, rm), axis=2) if nq else None  # R x n
+    within = time_all[steps][None, :] <= np.array([run.verdict.horizon for _, run, _, _, _ in items])[:, None] + 1e-12
+    # transforms: the rows each case keeps, formatted together per shape (rows kept, frames)
+    poses = [ctx.poses[label] for ctx, _, label, _, _ in items]
+    tf_texts: list = [None] * len(items)
+    by_rows: dict[tuple, list] = {}
+    for i, (keep, P) in enumerate(poses):
+        by_rows.setdefault(P.shape, []).append(i)
+    for idx in by_rows.values():
+        for i, t in zip(idx, _texts_batch(np.stack([poses[i][1] for i in idx]))):
+            tf_texts[i] = t
+    tf_stamps: dict = {}
+    out = []
+    for i, (ctx, run, label, _, _) in enumerate(items):
+        v = texts[i]
+        pos, vel, eff, tt, dt = v[:nq], v[nq:2 * nq], v[2 * nq:3 * nq], v[3 * nq], v[3 * nq + 1:]
+        rt = rts[i]
+        msgs = {}
+        # joint states (Foxglove)
+        pieces = stamp + [',"joints":[']
+        for j, key in enumerate(ctx.joint_keys):
+            pieces += [("," if j else "") + key + ',"position":', pos[j], ',"velocity":', vel[j], ',"effort":',
+                       eff[j], "}"]
+        msgs[L.JOINT_STATES] = (tns, steps, _render(pieces + ["]}"], n))
+        # drift: the running max texts reuse the drift's own (|x| is x without its sign)
+        pieces = stamp + [',"time":', tt, ',"step":', stp, ',"joints":[']
+        for j, key in enumerate(ctx.joint_keys):
+            pieces += [("," if j else "") + key + ',"drift":', dt[j], ',"max_abs":', rt[j], "}"]
+        pieces.append('],"max_abs":')
+        if nq == 0:
+            pieces.append("0.0")
         else:
-            cols = [c if not isinstance(c, str) else [c] * n for c in rt]
-            pieces.append([cols[j][k] for k, j in enumerate(jmax.tolist())])
-    within = time_all[steps] <= horizon + 1e-12
-    pieces += [',"tolerance":' + _lit(r.case.tolerance) + ',"within_horizon":',
-               "true" if within.all() else "false" if not within.any()
-               else ["true" if w else "false" for w in within.tolist()], "}"]
-    out[L.DRIFT] = (tns, steps, _render(pieces, n))
-
-    # body and load frames at the tf steps (poses computed for all runs of the case at once)
-    keep, P = ctx.poses[label]
-    tf = tf[keep]
-    m = len(tf)
-    pt = _texts(P)
-    if m == n:
-        tf_ns, tsec, tnsec = tns, sec, nsec
-    else:
-        tf_ns = np.rint(time_all[tf] * 1e9).astype(np.int64)
-        tsec, tnsec = _int_texts(tf_ns // 1_000_000_000, tf_ns % 1_000_000_000)
-    pieces = ['{"transforms":[']
-    for k, (head, ip, ir) in enumerate(ctx.frame_columns(label)):
-        pieces += [("," if k else "") + '{"timestamp":{"sec":', tsec, ',"nsec":', tnsec, head,
-                   pt[ip[0]], ',"y":', pt[ip[1]], ',"z":', pt[ip[2]], '},"rotation":{"x":', pt[ir[0]], ',"y":',
-                   pt[ir[1]], ',"z":', pt[ir[2]], ',"w":', pt[ir[3]], "}}"]
-    out[L.TRANSFORMS] = (tf_ns, tf, _render(pieces + ["]}"], m))
-    return out, runmax_full
+            jm = jmax[i]
+            if np.all(jm == jm[0]) or all(isinstance(c, str) for c in rt):
+                pieces.append(rt[int(jm[0])])
+            else:
+                cols = [c if not isinstance(c, str) else [c] * n for c in rt]
+                pieces.append([cols[j][k] for k, j in enumerate(jm.tolist())])
+        w = within[i]
+        pieces += [',"tolerance":' + _lit(ctx.r.case.tolerance) + ',"within_horizon":',
+                   "true" if w.all() else "false" if not w.any() else ["true" if x else "false" for x in w.tolist()],
+                   "}"]
+        msgs[L.DRIFT] = (tns, steps, _render(pieces, n))
+        # body and load frames at the tf steps
+        keep = poses[i][0]
+        m = len(keep)
+        if m not in tf_stamps:
+            tf = tf_all[keep]
+            if m == n:
+                tf_stamps[m] = (tf, tns, sec, nsec)
+            else:
+                tf_ns = np.rint(time_all[tf] * 1e9).astype(np.int64)
+                tf_stamps[m] = (tf, tf_ns) + tuple(_int_texts(tf_ns // 1_000_000_000, tf_ns % 1_000_000_000))
+        tf, tf_ns, tsec, tnsec = tf_stamps[m]
+        pt = tf_texts[i]
+        pieces = ['{"transforms":[']
+        for k, (head, ip, ir) in enumerate(ctx.frame_columns(label)):
+            pieces += [("," if k else "") + '{"timestamp":{"sec":', tsec, ',"nsec":', tnsec, head,
+                       pt[ip[0]], ',"y":', pt[ip[1]], ',"z":', pt[ip[2]], '},"rotation":{"x":', pt[ir[0]], ',"y":',
+                       pt[ir[1]], ',"z":', pt[ir[2]], ',"w":', pt[ir[3]], "}}"]
+        msgs[L.TRANSFORMS] = (tf_ns, tf, _render(pieces + ["]}"], m))
+        out.append((msgs, runmax_full[i], maxabs[i]))
+    return out
 
 
 def _color(r, g, b, a=1.0):
@@ -661,6 +699,7 @@ def _entity(frame: str, eid: str, meta: dict, **prims) -> dict:
 
 # placeholders in the scene text of a case, replaced per run (JSON escapes the control characters as \u00XX)
 _RUN_PREFIX, _RUN_LABEL, _LINK_COLOR = "\x01prefix\x01", "\x01run\x01", "\x01link\x01"
+_CASE_NAME = "\x01case\x01"
 _LINK_COLORS = {"analytic": (0.55, 0.6, 0.7), "claimed": (0.95, 0.55, 0.15)}
 
 
@@ -678,33 +717,36 @@ def _json_bytes(obj) -> bytes:
     return _json_text(obj).encode()
 
 
-def _scene(ctx: _CaseContext, label: str) -> bytes:
+def _scene(ctx: _CaseContext, label: str, cache: dict) -> bytes:
     """The once-only SceneUpdate of one run: every body as lines (frame-locked to its tf frame), load arrows.
 
-    The runs of a case differ only in their frames, label and link colour: the
-    scene is built once per case with placeholders for them.
+    The runs of a case differ only in their frames, label and link colour, and the
+    bodies of the cases of one arm only in their case name: the text is built once
+    per arm (``cache``) and case with placeholders for them.
     """
     if ctx._scene is None:
-        ctx._scene = _scene_text(ctx)
+        ctx._scene = _scene_text(ctx, cache)
     color = _json_text(_color(*_LINK_COLORS.get(label, _LINK_COLORS["claimed"])))
     text = ctx._scene.replace(_json_text(_LINK_COLOR), color)
     text = text.replace(_json_text(_RUN_PREFIX)[1:-1], _json_text(L.run_prefix(ctx.prefix, label))[1:-1])
     return text.replace(_json_text(_RUN_LABEL), _json_text(label)).encode()
 
 
-def _scene_text(ctx: _CaseContext) -> str:
-    r = ctx.r
-    arm = r.arm
-    L0 = float(f"{ctx.reach:.3g}")  # display sizes: 3 digits are plenty (and cheap to write)
-    label = _RUN_LABEL
-    link = _LINK_COLOR
+def _arm_scale(arm) -> float:
+    """A display length for the arm (m, 3 digits): its links end to end and its farthest centre of mass."""
+    size = sum(math.hypot(*b.pos) for b in arm.bodies) + max([math.hypot(*b.com) for b in arm.bodies] + [0.0])
+    return float(f"{max(size, 0.1):.3g}")
+
+
+def _body_entities(arm, L0: float) -> str:
+    """The JSON text of the body entities of an arm (placeholders for the case, run, frames, link colour)."""
     entities = []
     children = {i: [c for c, b in enumerate(arm.bodies) if b.parent == i] for i in range(len(arm.bodies))}
     for i, b in enumerate(arm.bodies):
         segs = []
         for c in children[i]:
             segs += [(0.0, 0.0, 0.0), tuple(arm.bodies[c].pos)]
-        if b.mass > 0 and np.any(b.com):
+        if b.mass > 0 and any(b.com):
             segs += [(0.0, 0.0, 0.0), tuple(b.com)]
         for g in b.geoms:
             if g.fromto is not None:
@@ -712,7 +754,7 @@ def _scene_text(ctx: _CaseContext) -> str:
         lines = []
         if segs:
             lines.append({"type": 2, "pose": _IDENTITY, "thickness": 0.012 * L0, "scale_invariant": False,
-                          "points": [{"x": p[0], "y": p[1], "z": p[2]} for p in segs], "color": link,
+                          "points": [{"x": p[0], "y": p[1], "z": p[2]} for p in segs], "color": _LINK_COLOR,
                           "colors": [], "indices": []})
         spheres = []
         if b.mass > 0:
@@ -721,8 +763,19 @@ def _scene_text(ctx: _CaseContext) -> str:
                             "size": {"x": 0.035 * L0, "y": 0.035 * L0, "z": 0.035 * L0},
                             "color": _color(0.2, 0.2, 0.25, 0.9)})
         entities.append(_entity(f"{_RUN_PREFIX}/{b.name}", f"body/{b.name}",
-                                {"case": r.case.name, "run": label, "body": b.name, "mass_kg": b.mass},
+                                {"case": _CASE_NAME, "run": _RUN_LABEL, "body": b.name, "mass_kg": b.mass},
                                 lines=lines, spheres=spheres))
+    return _json_text(entities)[1:-1]
+
+
+def _scene_text(ctx: _CaseContext, cache: dict) -> str:
+    r = ctx.r
+    arm = r.arm
+    if id(arm) not in cache:
+        L0 = _arm_scale(arm)
+        cache[id(arm)] = (arm, L0, _body_entities(arm, L0))  # the arm is kept: its id is not reused meanwhile
+    _, L0, bodies = cache[id(arm)]
+    entities = []
     fmax = max([math.hypot(*ld.force) for ld in r.loads] + [1e-300])
     mmax = max([math.hypot(*ld.moment) for ld in r.loads] + [1e-300])
     for i, ld in enumerate(r.loads):
@@ -746,10 +799,12 @@ def _scene_text(ctx: _CaseContext) -> str:
                       "color": _color(0.85, 0.1, 0.1),
                       "text": f"load {i} on {arm.bodies[ld.body].name}: |F| = {f:.4g} N, |M| = {m:.4g} N m"})
         entities.append(_entity(f"{_RUN_PREFIX}/load{i}", f"load{i}",
-                                {"case": r.case.name, "run": label, "body": arm.bodies[ld.body].name,
+                                {"case": r.case.name, "run": _RUN_LABEL, "body": arm.bodies[ld.body].name,
                                  "force_N": list(ld.force), "moment_Nm": list(ld.moment)},
                                 arrows=arrows, texts=texts))
-    return _json_text({"deletions": [], "entities": entities})
+    loads = _json_text(entities)[1:-1]
+    body_text = bodies.replace(_json_text(_CASE_NAME), _json_text(r.case.name))
+    return '{"deletions":[],"entities":[' + body_text + ("," if body_text and loads else "") + loads + "]}"
 
 
 # --------------------------------------------------------------------------------------
@@ -780,8 +835,36 @@ def _version(pkg: str) -> str:
 @functools.lru_cache(maxsize=1)
 def _mcap_writer_class():
     from mcap.opcode import Opcode
-    from mcap.records import MessageIndex
-    from mcap.writer import Writer
+    from mcap.records import Channel, MessageIndex, MetadataIndex
+    from mcap.writer import IndexType, Writer
+
+    u32 = struct.Struct("<I").pack
+
+    def prefixed(text: str) -> bytes:
+        b = text.encode()
+        return u32(len(b)) + b
+
+    def string_map(d: dict) -> bytes:
+        parts = []
+        for k, v in d.items():
+            kb, vb = k.encode(), v.encode()
+            parts += (u32(len(kb)), kb, u32(len(vb)), vb)
+        b = b"".join(parts)
+        return u32(len(b)) + b
+
+    def record(opcode, body: bytes) -> bytes:
+        return struct.pack("<BQ", opcode, len(body)) + body
+
+    class PackedChannel(Channel):
+        """A Channel record serialised once, in one piece (the same bytes as its write)."""
+
+        def write(self, stream):
+            data = self.__dict__.get("_packed")
+            if data is None:
+                data = self._packed = record(Opcode.CHANNEL, struct.pack("<HH", self.id, self.schema_id)
+                                             + prefixed(self.topic) + prefixed(self.message_encoding)
+                                             + string_map(self.metadata))
+            stream.write(data)
 
     class PackedMessageIndex(MessageIndex):
         """A MessageIndex record whose entries from `BatchWriter.add_messages` are kept packed.
@@ -821,6 +904,44 @@ def _mcap_writer_class():
         """
 
         _MESSAGE = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
+
+        def _private(self, *names):
+            """The Writer's private attributes ``names`` (mcap 1.x; fixed after its __init__), or None when one
+            is missing."""
+            cache = self.__dict__.setdefault("_private_cache", {})
+            if names not in cache:
+                got = [getattr(self, "_Writer__" + n, None) for n in names]
+                cache[names] = None if any(g is None for g in got) else got
+            return cache[names]
+
+        def register_channel(self, topic, message_encoding, schema_id, metadata={}):  # noqa: B006 (as Writer)
+            """`Writer.register_channel`, with a channel record serialised in one piece (written twice)."""
+            p = self._private("channels", "statistics", "chunk_builder", "maybe_finalize_chunk")
+            if p is None:
+                return super().register_channel(topic, message_encoding, schema_id, metadata)
+            channels, stats, cb, maybe_finalize = p
+            channel_id = len(channels) + 1
+            channel = PackedChannel(id=channel_id, topic=topic, message_encoding=message_encoding,
+                                    schema_id=schema_id, metadata=metadata)
+            channels[channel_id] = channel
+            stats.channel_count += 1
+            cb.add_channel(channel)
+            maybe_finalize()
+            return channel_id
+
+        def add_metadata(self, name, data):
+            """`Writer.add_metadata`, with the record serialised in one piece."""
+            p = self._private("flush", "stream", "record_builder", "statistics", "index_types", "metadata_indexes")
+            if p is None:
+                return super().add_metadata(name, data)
+            flush, stream, builder, stats, index_types, indexes = p
+            flush()
+            offset = stream.tell()
+            stats.metadata_count += 1
+            builder.write(record(Opcode.METADATA, prefixed(name) + string_map(data)))
+            if index_types & IndexType.METADATA:
+                indexes.append(MetadataIndex(offset=offset, length=builder.count, name=name))
+            flush()
 
         def add_messages(self, channels, times, sequences, datas) -> None:
             """Messages in order: channel ids, log (= publish) times ns, sequences (arrays) and payloads."""
@@ -970,21 +1091,32 @@ def write_log(results, *, scenario, log_dir, decimate=AUTO, claimed: bool = True
             cases.append((r, prefix, plan, _CaseContext(r, prefix, {label: np.asarray(p[0].q, float)[p[3]]
                                                                     for label, p in plan.items()})))
         _kinematics([c[3] for c in cases])
+        scenes: dict = {}  # the body entities of each arm
+        # the messages of all runs, formatted together per logging schedule (same steps, time grid, joints)
+        groups: dict[tuple, list] = {}
+        for r, prefix, plan, ctx in cases:
+            for label, (run, steps, d, tf) in plan.items():
+                key = (len(run.time), d, r.case.timestep, r.arm.nq)
+                groups.setdefault(key, []).append((ctx, run, label, steps, tf))
+        messages = {}
+        for items in groups.values():
+            for (ctx, _, label, _, _), res in zip(items, _run_messages(items)):
+                messages[id(ctx), label] = res
         for r, prefix, plan, ctx in cases:
             runs_meta = {}
             wrench_channel = None
             for label, (run, steps, d, tf) in plan.items():
                 nt = len(run.time)
-                msgs, runmax = _run_messages(ctx, run, label, steps, tf, run.verdict.horizon)
+                msgs, runmax, maxabs = messages[id(ctx), label]
                 topics = {L.WRENCHES: L.topic(prefix, "analytic", L.WRENCHES)}  # the loads: one topic per case
                 for kind in (L.SCENE, L.WRENCHES) + L.PER_STEP + (L.TRANSFORMS,):
                     if kind == L.WRENCHES and wrench_channel is not None:
                         continue
                     tp = topics[kind] = L.topic(prefix, "analytic" if kind == L.WRENCHES else label, kind)
-                    meta = {"case": r.case.name} if kind == L.WRENCHES else {"case": r.case.name, "run": label}
-                    cid = w.register_channel(tp, "json", schema_ids[kind], meta)
+                    # no channel metadata: the topic names the case and run (and eqcheck.case "runs" maps them)
+                    cid = w.register_channel(tp, "json", schema_ids[kind])
                     if kind == L.SCENE:
-                        tns, seq, data = np.zeros(1, np.int64), np.zeros(1, np.int64), [_scene(ctx, label)]
+                        tns, seq, data = np.zeros(1, np.int64), np.zeros(1, np.int64), [_scene(ctx, label, scenes)]
                     elif kind == L.WRENCHES:
                         wrench_channel = cid
                         tns, seq, data = np.zeros(1, np.int64), np.zeros(1, np.int64), [ctx.wrenches]
@@ -1000,8 +1132,7 @@ def write_log(results, *, scenario, log_dir, decimate=AUTO, claimed: bool = True
                     "verdict": _verdict_json(run.verdict), "topics": topics, "nt": nt,
                     "steps_logged": len(steps), "decimate": d, "tf_steps_logged": len(msgs[L.TRANSFORMS][2]),
                     "frames": {b: L.frame_id(prefix, label, b) for b in ctx.body_names},
-                    "max_drift_per_joint": (np.max(np.abs(np.asarray(run.drift)[:k_h]), axis=0).tolist()
-                                            if r.arm.nq and k_h else []),
+                    "max_drift_per_joint": maxabs[k_h - 1].tolist() if r.arm.nq and k_h else [],
                     "max_drift_per_joint_full": runmax[-1].tolist() if r.arm.nq else [],
                 }
             w.add_metadata(L.CASE_METADATA, _meta_strings(_case_meta(r, ctx, prefix, decimate, runs_meta,
@@ -1034,7 +1165,7 @@ def _schema_bytes(name: str) -> bytes:
 def _attachments(scenario_path: Path, results):
     seen = set()
     out = []
-    for p in [scenario_path] + [Path(r.case.model_path) for r in results]:
+    for p in dict.fromkeys([scenario_path] + [Path(r.case.model_path) for r in results]):  # each path once
         try:
             rp = p.resolve()
         except OSError:

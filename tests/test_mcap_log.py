@@ -272,8 +272,8 @@ def test_default_log_schedule_keeps_the_physics(results, scenario, tmp_path):
             nt = len(run.time)
             d = round((nt - 1) / AUTO_FRAMES)
             rl = c.runs[label]
-            head = sorted({round(2 ** (k / 2)) for k in range(40)} & set(range(1, d)))
-            assert head[:5] == [1, 2, 3, 4, 6]
+            head = [2 ** k for k in range(20) if 2 ** k < d]  # the first steps at doubling spacing
+            assert head[:4] == [1, 2, 4, 8]
             assert rl.step.tolist() == sorted(set(range(0, nt, d)) | set(head) | {nt - 1})
             assert rl.step.tolist() == log_steps(nt, "auto")[0].tolist()
             assert AUTO_FRAMES <= len(rl.step) <= AUTO_FRAMES + len(head) + 2
@@ -305,11 +305,11 @@ def test_non_finite_values_are_null(results, scenario, tmp_path):
         for _, ch, msg in make_reader(f, validate_crcs=True).iter_messages():
             _strict_json(msg.data)  # valid JSON everywhere
     log = load_log(p)
-    rl = log[r.case.name].analytic  # the default (auto) schedule: steps 0..4 are all logged
+    rl = log[r.case.name].analytic  # the default (auto) schedule: steps 0, 1, 2, 4 before the NaN
     late = rl.step >= 5
     assert late.any() and np.isnan(rl.q[late, 0]).all() and np.isnan(rl.drift[late, 0]).all()
-    assert rl.step[:5].tolist() == [0, 1, 2, 3, 4]
-    assert np.array_equal(rl.q[~late], q[:5]) and np.array_equal(rl.q[:, 1], q[rl.step, 1])
+    assert (~late).sum() >= 3
+    assert np.array_equal(rl.q[~late], q[rl.step[~late]]) and np.array_equal(rl.q[:, 1], q[rl.step, 1])
 
 
 def test_interrupted_write_leaves_no_complete_looking_file(results, scenario, tmp_path, monkeypatch):
