@@ -898,9 +898,11 @@ def _mcap_writer_class():
         `tests/test_mcap_log.py` checks it): the Writer still compresses and indexes
         every chunk and writes the summary. Only the per-message Python work (a
         Message object, seven small writes into the chunk's buffer, the size check)
-        is done in bulk. That needs the Writer's chunk builder and statistics
-        (private attributes of mcap 1.x): without them it falls back to
-        `add_message`.
+        is done in bulk; channel and metadata records are likewise serialised in one
+        piece each (`register_channel`, `add_metadata`: the same bytes too). That
+        needs the Writer's private attributes (mcap 1.x: chunk builder, statistics,
+        channels, record builder, ...): without them every method falls back to the
+        Writer's own.
         """
 
         _MESSAGE = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time

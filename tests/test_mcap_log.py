@@ -158,6 +158,15 @@ def test_file_validates_with_the_mcap_reader(log_path, results):
         for m in reader.iter_metadata():
             for v in m.metadata.values():
                 _strict_json(v.encode())
+    from mcap.decoder import DecoderFactory
+
+    class Json(DecoderFactory):  # mcap ships no JSON decoder: the standard way to add one
+        def decoder_for(self, message_encoding, schema):
+            return _strict_json if message_encoding == "json" and schema.encoding == "jsonschema" else None
+
+    with open(log_path, "rb") as f:
+        decoded = list(make_reader(f, decoder_factories=[Json()]).iter_decoded_messages())
+    assert len(decoded) == n and all(isinstance(m, dict) for *_, m in decoded)
     with open(log_path, "rb") as f:  # a linear pass checks the data-section CRC too
         assert sum(1 for _ in NonSeekingReader(f, validate_crcs=True).iter_messages(log_time_order=False)) == n
     assert not list(log_path.parent.glob(".*partial")), "no partial file left"
