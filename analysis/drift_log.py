@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from analysis.linear import classify
 from models.errors import InputError
 
 # --------------------------------------------------------------------------------------
@@ -541,18 +542,7 @@ def stability(M, K) -> StabilityResult:
     if nq == 0:
         return StabilityResult("marginal", 0.0, ())
     mu = np.linalg.eigvals(np.linalg.solve(M, K))
-    scale = max(float(np.max(np.abs(mu))), 1e-300)
-    lam = np.sqrt(-mu.astype(complex))  # principal branch: Re >= 0
-    grow = np.real(lam)
-    # same threshold as the verdict: Re(mu) < -1e-9 scale  <=>  Re sqrt(-mu) > sqrt(1e-9 scale) for real mu
-    unstable = grow > np.sqrt(1e-9 * scale)
-    growth = float(np.max(grow[unstable])) if np.any(unstable) else 0.0
-    if np.any(unstable):
-        kind = "unstable"
-    elif np.any(np.abs(mu) <= 1e-9 * scale) or scale <= 1e-12:
-        kind = "marginal"
-    else:
-        kind = "stable"
+    kind, growth = classify(mu)  # the same criterion as the simulator-side verdict
     return StabilityResult(kind, growth, tuple(complex(m) for m in mu))
 
 

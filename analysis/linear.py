@@ -97,18 +97,31 @@ def linear_responses(Ms: np.ndarray, Ks: np.ndarray, time: np.ndarray) -> list[R
     return out
 
 
+def classify(mu) -> tuple[str, float]:
+    """(kind, growth rate 1/s) from the eigenvalues mu of M^-1 K (1/s^2).
+
+    A mode grows like exp(lambda t) with lambda = Re sqrt(-mu) (principal branch):
+    a negative real mu, or a complex one (flutter of a non-conservative load).
+    unstable: some lambda > sqrt(1e-9 scale); marginal: none grows but some mu is
+    zero (relative 1e-9); stable otherwise.
+    """
+    mu = np.asarray(mu, complex)
+    if mu.size == 0:
+        return "marginal", 0.0
+    scale = max(float(np.max(np.abs(mu))), 1e-300)
+    grow = np.real(np.sqrt(-mu))
+    unstable = grow > np.sqrt(1e-9 * scale)
+    growth = float(np.max(grow[unstable])) if np.any(unstable) else 0.0
+    if np.any(unstable):
+        return "unstable", growth
+    if np.any(np.abs(mu) <= 1e-9 * scale) or scale <= 1e-12:
+        return "marginal", growth
+    return "stable", growth
+
+
 def _classify(mu: np.ndarray) -> Stability:
     """Stable / marginal / unstable from the eigenvalues of M^-1 K (1/s^2)."""
-    scale = max(float(np.max(np.abs(mu))), 1e-300) if mu.size else 1.0
-    re = np.real(mu)
-    unstable = re < -1e-9 * scale
-    growth = float(np.sqrt(np.max(-re[unstable]))) if np.any(unstable) else 0.0
-    if np.any(unstable):
-        kind = "unstable"
-    elif np.any(np.abs(mu) <= 1e-9 * scale) or scale <= 1e-12:
-        kind = "marginal"
-    else:
-        kind = "stable"
+    kind, growth = classify(mu)
     return Stability(kind, growth, tuple(complex(m) for m in mu))
 
 

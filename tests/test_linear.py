@@ -48,3 +48,16 @@ def test_matrix_response_matches_fine_stepping_and_batch_equals_single():
     long = np.linspace(0, 5, 501)
     base, other = linear_response(Ms[0], Ks[0], long), linear_response(Ms[0], 1.1 * Ks[0], long)
     assert np.max(np.abs(other.G - base.G)) > 1e-2 * np.max(np.abs(base.G))
+
+
+def test_flutter_of_a_non_conservative_stiffness_is_unstable():
+    """M = I, K = [[1, 2], [-2, 1]]: eigenvalues 1 +- 2i are complex; the modes grow like exp(Re sqrt(-mu) t)."""
+    M, K = np.eye(2), np.array([[1.0, 2.0], [-2.0, 1.0]])
+    t = np.linspace(0, 10, 2001)
+    r = linear_response(M, K, t)
+    lam = np.max(np.real(np.sqrt(-np.array([1 + 2j, 1 - 2j]))))
+    assert r.stability.kind == "unstable" and r.stability.growth_rate == pytest.approx(lam)
+    assert np.max(np.abs(r.G[-1])) > 100 * np.max(np.abs(r.G[len(t) // 4]))  # it really grows
+    # a symmetric positive definite stiffness with the same diagonal is stable and bounded
+    s = linear_response(M, np.diag([1.0, 1.0]), t)
+    assert s.stability.kind == "stable" and np.max(np.abs(s.G)) <= 2.0 + 1e-12
