@@ -174,19 +174,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _extra_commands():
-    """Subcommands that live in their own modules (inspect, plot, import-simscape, report, sweep)."""
-    import importlib
+    """Subcommands that live in their own modules (inspect and plot, import-simscape, report, sweep)."""
+    from sim import cli_logs, cli_report, cli_simscape, cli_sweep
 
-    out = []
-    for mod in ("sim.cli_logs", "sim.cli_simscape", "sim.cli_report", "sim.cli_sweep"):
-        try:
-            m = importlib.import_module(mod)
-        except ModuleNotFoundError as e:
-            if e.name != mod:
-                raise
-            continue
-        out.append(m.register)
-    return out
+    return [cli_logs.register, cli_simscape.register, cli_report.register, cli_sweep.register]
 
 
 def _check_numbers(args) -> None:
