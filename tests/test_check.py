@@ -356,3 +356,14 @@ def test_logged_effort_equals_mujoco_actuator_force_also_when_clamped(arms):
         d.ctrl[:] = ctrl
         mujoco.mj_forward(it.model, d)
         np.testing.assert_allclose(joint_effort(it.cm, ctrl), d.qfrc_actuator, rtol=1e-14)
+
+
+def test_seed_report_ex1_p1_at_its_joint_limit_cannot_hold_a_wrong_torque():
+    """The report's exercise 1 problem 1 sits at q2 = -90 deg, joint 2's lower limit."""
+    sc, items = prepared(REPO / "models" / "scenarios" / "seed_report.toml")
+    it = next(i for i in items if i.case.name == "ex1-p1")
+    assert it.case.q[1] == pytest.approx(-np.pi / 2) and it.arm.joints[1].range[0] == pytest.approx(-np.pi / 2)
+    exact = run_prepared([it])[0]
+    assert exact.passed and any("joint limit" in n for n in exact.notes)
+    for delta in ([0, -0.01 * it.tau_eq[1]], [0, +0.01 * it.tau_eq[1]], [0.01 * it.tau_eq[0], 0]):
+        assert not run_with([it], [delta])[0].passed, delta
