@@ -49,13 +49,23 @@ class Response:
 
 
 def _g(mu: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """(1 - cos(sqrt(mu) t)) / mu, complex-safe, exact t^2/2 at mu = 0. Shapes: mu (k,), t (nt,) -> (nt x k)."""
-    x = mu[None, :] * (t[:, None] ** 2)
+    """(1 - cos(sqrt(mu) t)) / mu, exact t^2/2 at mu = 0. Shapes: mu (... x k), t (nt,) -> (... x nt x k).
+
+    Real mu use real arithmetic (cos for mu > 0, cosh for mu < 0); complex mu the complex cosine.
+    """
+    mu = np.asarray(mu)
+    t2 = (t**2)[:, None]
+    x = mu[..., None, :] * t2
     small = np.abs(x) < 1e-3
-    s = np.sqrt(x.astype(complex))
+    safe = np.where(small, 1.0, x)
     with np.errstate(all="ignore"):
-        f = np.where(small, 1 - x / 12 + x * x / 360, 2 * (1 - np.cos(s)) / np.where(small, 1, x))
-    return 0.5 * (t[:, None] ** 2) * f
+        if np.iscomplexobj(x):
+            big = 2 * (1 - np.cos(np.sqrt(safe))) / safe
+        else:
+            r = np.sqrt(np.abs(safe))
+            big = np.where(safe > 0, 2 * (1 - np.cos(r)), 2 * (np.cosh(r) - 1)) / np.abs(safe)
+    f = np.where(small, 1 - x / 12 + x * x / 360, big)
+    return 0.5 * t2 * f
 
 
 def linear_response(M: np.ndarray, K: np.ndarray, time: np.ndarray) -> Response:
@@ -80,9 +90,7 @@ def linear_responses(Ms: np.ndarray, Ks: np.ndarray, time: np.ndarray) -> list[R
         W = np.linalg.solve(Vg, np.linalg.inv(Ms[good]).astype(Vg.dtype))
         if np.iscomplexobj(Vg) and np.all(np.abs(np.imag(mug)) == 0) and np.all(np.imag(Vg) == 0):
             Vg, W, mug = np.real(Vg), np.real(W), np.real(mug)
-        gt = np.stack([_g(m, time) for m in mug])  # (ng x nt x nq)
-        if not np.iscomplexobj(Vg):
-            gt = np.real(gt)
+        gt = _g(mug, time)  # (ng x nt x nq)
         # G_ij(t) = sum_k g_k(t) V_ik W_kj: one matrix product per case over the whole time grid
         B = (np.swapaxes(Vg, 1, 2)[:, :, :, None] * W[:, :, None, :]).reshape(len(mug), nq, nq * nq)
         G_good = np.real(gt @ B).reshape(len(mug), len(time), nq, nq)

@@ -126,6 +126,15 @@ def main(argv=None) -> int:
         print(f"{'':42s} {'s':>8s} {'checks/s':>10s} {'vs hand loop':>13s} {'vs project':>11s}")
         for label, t in rows:
             print(f"{label:42s} {t:8.4f} {n / t:10.1f} {t_hand / t:12.2f}x {t_proj / t:10.2f}x")
+        # the machine's speed drifts (shared VM): pairs timed back to back give a steadier ratio
+        pairs = []
+        for _ in range(max(args.repeat, 5)):
+            th = best_of(lambda: hand_loop(sc, cm), 1)
+            tp = best_of(project, 1)
+            pairs.append(th / tp)
+        pairs.sort()
+        print(f"interleaved pairs, project vs hand loop: median {pairs[len(pairs) // 2]:.2f}x "
+              f"(range {pairs[0]:.2f}x .. {pairs[-1]:.2f}x over {len(pairs)} pairs)")
         if has_log:
             for label, t in rows[4:]:
                 print(f"logging overhead, {label.split('(')[1].rstrip(')')}: {100 * (t - t_proj) / t_proj:.1f} %")

@@ -26,7 +26,7 @@ from models.arm import ArmModel
 from models.scenario import CaseSpec, Scenario
 from sim.model import CheckModel, prepare
 from analysis.linear import Response, Stability, linear_response, linear_responses
-from sim.verdict import Verdict, judge
+from sim.verdict import Verdict, horizon_and_resolution, judge
 from sim.wrenches import generalized_load, xfrc_applied
 
 CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
@@ -438,14 +438,19 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
                 states[k] = simulate_steps(m, q0, c, x, nstep)
     runs: dict[tuple[int, str], Run] = {}
     responses = _responses(items)
+    horizons: dict[int, tuple] = {}
     for k, (i, label, tau) in enumerate(jobs):
         it = items[i]
         q0 = np.asarray(it.case.q)
         time, q, qdot = _unpack(it.model, q0, states[k], it.case.timestep)
         drift = q - q0[None, :]
         effort = np.tile(joint_effort(it.cm, ctrls[k]), (len(time), 1))
+        if i not in horizons:
+            horizons[i] = horizon_and_resolution(time=time, response=responses[i], tolerance=it.case.tolerance,
+                                                 tau_scale=it.tau_scale)
         verdict = judge(time=time, drift=drift, response=responses[i], tolerance=it.case.tolerance,
-                        tau_scale=it.tau_scale, extra_reasons=sats[k], joint_names=it.arm.joint_names)
+                        tau_scale=it.tau_scale, extra_reasons=sats[k], joint_names=it.arm.joint_names,
+                        horizon=horizons[i])
         runs[(i, label)] = Run(label, tuple(map(float, tau)), tuple(map(float, ctrls[k])), time, q, qdot, effort,
                                drift, verdict, tuple(sats[k]))
     results = []

@@ -62,33 +62,23 @@ def judge(
     tau_scale: np.ndarray,
     extra_reasons=(),
     joint_names=None,
+    horizon=None,
 ) -> Verdict:
     """Judge a drift record.
 
     time (nt,) s; drift (nt x nq) = q(t) - q0; response from `linear_response` on
     the same time grid; tau_scale (nq,) the size of the torques summed in each
-    joint's equilibrium (for the round-off floor).
+    joint's equilibrium (for the round-off floor); ``horizon``: the case's
+    `horizon_and_resolution` when already computed for another run of it.
     """
     absd = np.where(np.isfinite(drift), np.abs(drift), np.inf)  # a diverged state counts as infinite drift
     nt = len(time)
     G = response.G
-    floor = torque_floor(tau_scale)
-    floor_drift = np.max(np.abs(G) @ floor, axis=-1) if G.size else np.zeros(nt)
-    bound = np.maximum.accumulate(floor_drift)
-    ok = bound <= FLOOR_SHARE * tolerance
-    last = nt - 1 if ok.all() else max(int(np.argmin(ok)) - 1, 1)
-    horizon = float(time[last])
-    if last == nt - 1:
-        method = f"drift judged over the full {time[-1]:.4g} s"
-    else:
-        method = (f"drift judged over the first {horizon:.4g} s of {time[-1]:.4g} s: the pose is "
-                  f"{response.stability.kind} (growth rate {response.stability.growth_rate:.3g} 1/s) and a round-off "
-                  f"torque error would exceed {FLOOR_SHARE:g} x tolerance after that")
+    if horizon is None:
+        horizon = horizon_and_resolution(time=time, response=response, tolerance=tolerance, tau_scale=tau_scale)
+    last, horizon, method, resolution = horizon
     window = absd[: last + 1]
     max_drift = float(window.max()) if window.size else 0.0
-    peak = np.max(np.abs(G[: last + 1]), axis=(0, 1)) if G.size else np.zeros(0)
-    with np.errstate(divide="ignore"):
-        resolution = np.where(peak > 0, tolerance / np.where(peak > 0, peak, 1), np.inf)
     implied = implied_torque_error(G[: last + 1], drift[: last + 1])
     reasons = list(extra_reasons)
     if not np.all(np.isfinite(drift)):
@@ -111,6 +101,32 @@ def judge(
         implied_error=tuple(float(x) for x in implied),
         reasons=tuple(reasons),
     )
+
+
+def horizon_and_resolution(*, time, response: Response, tolerance: float, tau_scale):
+    """(last judged index, horizon s, how it was chosen, resolution per joint) for one case.
+
+    Depends only on the case (its linear response, tolerance and torque scale), not on
+    the torque tried, so a case's analytic and claimed runs can share it (``judge(horizon=...)``).
+    """
+    nt = len(time)
+    G = response.G
+    floor = torque_floor(tau_scale)
+    floor_drift = np.max(np.abs(G) @ floor, axis=-1) if G.size else np.zeros(nt)
+    bound = np.maximum.accumulate(floor_drift)
+    ok = bound <= FLOOR_SHARE * tolerance
+    last = nt - 1 if ok.all() else max(int(np.argmin(ok)) - 1, 1)
+    horizon = float(time[last])
+    if last == nt - 1:
+        method = f"drift judged over the full {time[-1]:.4g} s"
+    else:
+        method = (f"drift judged over the first {horizon:.4g} s of {time[-1]:.4g} s: the pose is "
+                  f"{response.stability.kind} (growth rate {response.stability.growth_rate:.3g} 1/s) and a round-off "
+                  f"torque error would exceed {FLOOR_SHARE:g} x tolerance after that")
+    peak = np.max(np.abs(G[: last + 1]), axis=(0, 1)) if G.size else np.zeros(0)
+    with np.errstate(divide="ignore"):
+        resolution = np.where(peak > 0, tolerance / np.where(peak > 0, peak, 1), np.inf)
+    return last, horizon, method, resolution
 
 
 def implied_torque_error(G: np.ndarray, drift: np.ndarray) -> np.ndarray:
