@@ -197,10 +197,6 @@ class ArmModel:
             index = self.bodies[index].parent
         return False
 
-    def parent_of_joint(self, index: int) -> int:
-        """Index of the body the joint's body hangs from (-1 = world)."""
-        return self.bodies[self.joint_bodies[index]].parent
-
     def motor_for(self, joint: str) -> Motor | None:
         for m in self.motors:
             if m.joint == joint:

@@ -348,12 +348,6 @@ def _place_geometry(g: Geometry, pos: np.ndarray, rot: np.ndarray) -> Geometry:
     return Geometry(g.shape, g.size, pos=as_tuple(pos + rot @ np.asarray(g.pos)), quat=mat_to_quat(rot), rgba=g.rgba)
 
 
-def cad_units(path: str | Path) -> Units:
-    """The units a CAD file declares (for displaying results in the input's units)."""
-    top = Reader(str(path), load_toml(path))
-    return read_units(str(path), top.sub("units", None))
-
-
 def load_arm(path: str | Path) -> ArmModel:
     """An `ArmModel` from a CAD parameter file (.toml) or an MJCF file (.xml)."""
     from models.mjcf import load_arm as _load

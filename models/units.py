@@ -51,13 +51,3 @@ def torque_factor(unit: str) -> float:
             f"and length in {sorted(LENGTH)}, e.g. 'N*mm'"
         )
     return FORCE[parts[0]] * LENGTH[parts[1]]
-
-
-def effort_unit(kind: str, length_unit: str) -> str:
-    """The display unit of a joint effort: 'N*<length>' (revolute) or 'N' (prismatic)."""
-    return "N" if kind == "prismatic" else f"N*{length_unit}"
-
-
-def coordinate_unit(kind: str, length_unit: str, angle_unit: str) -> str:
-    """The display unit of a joint coordinate."""
-    return length_unit if kind == "prismatic" else angle_unit

@@ -185,18 +185,6 @@ def resolve_loads(arm: ArmModel, case: CaseSpec) -> tuple[Load, ...]:
                  for s in case.loads)
 
 
-def torque_scale(arm: ArmModel, q: np.ndarray, loads: tuple[Load, ...], *, gravity: bool) -> np.ndarray:
-    """Per joint, sum_k |J_kj| |W_k| over every term of every wrench's contribution (N m or N).
-
-    The round-off of an independently computed torque is a few eps of this sum of
-    magnitudes, not of the total, which may cancel to zero (a force through a
-    joint axis, a balanced pose).
-    """
-    lb = LoadBatch.from_loads(loads)
-    lb = LoadBatch(bodies=lb.bodies, points=lb.points[None], forces=lb.forces[None], moments=lb.moments[None])
-    return torque_scale_batch(arm, np.asarray(q, float)[None], lb, gravity=gravity)[0]
-
-
 def simulated_loads(arm: ArmModel, loads: tuple[Load, ...], load_xfrc: np.ndarray) -> tuple[Load, ...]:
     """The loads as MuJoCo gets them: each force at its body's centre of mass plus a couple fixed in world axes.
 
@@ -210,13 +198,6 @@ def simulated_loads(arm: ArmModel, loads: tuple[Load, ...], load_xfrc: np.ndarra
 
 def _integrator_name(model: mujoco.MjModel) -> str:
     return mujoco.mjtIntegrator(int(model.opt.integrator)).name.removeprefix("mjINT_")
-
-
-def stiffness(arm: ArmModel, q: np.ndarray, loads: tuple[Load, ...], *, gravity: bool) -> np.ndarray:
-    """K = d tau_eq / dq (nq x nq) by central differences of the analytic torques."""
-    lb = LoadBatch.from_loads(loads)
-    lb = LoadBatch(bodies=lb.bodies, points=lb.points[None], forces=lb.forces[None], moments=lb.moments[None])
-    return stiffness_batch(arm, np.asarray(q, float)[None], lb, gravity=gravity)[0]
 
 
 def _model_for(cm: CheckModel, gravity: bool) -> mujoco.MjModel:
@@ -301,7 +282,12 @@ def stiffness_batch(arm: ArmModel, Q: np.ndarray, loads: LoadBatch, *, gravity: 
 
 
 def torque_scale_batch(arm: ArmModel, Q: np.ndarray, loads: LoadBatch, *, gravity: bool) -> np.ndarray:
-    """`torque_scale` (n x nq) at poses Q (n x nq) with per-pose loads, vectorised over poses and terms."""
+    """Per joint, sum_k |J_kj| |W_k| over every term of every wrench's contribution (n x nq, N m or N).
+
+    The round-off of an independently computed torque is a few eps of this sum of
+    magnitudes, not of the total, which may cancel to zero (a force through a
+    joint axis, a balanced pose). Q (n x nq); loads per pose; vectorised over poses and terms.
+    """
     n, nq = Q.shape
     if nq == 0:
         return np.zeros((n, 0))
@@ -360,9 +346,6 @@ def simulate_steps(model: mujoco.MjModel, q0, ctrl, xfrc, nstep: int) -> np.ndar
         mujoco.mj_step(model, data)
         mujoco.mj_getState(model, data, out[k], STATE_SPEC)
     return out
-
-
-_POOL: dict[int, list] = {}
 
 
 def simulate_batch(models, q0s, ctrls, xfrcs, nstep: int, *, nthread: int | None = None) -> np.ndarray:

@@ -169,8 +169,6 @@ COM_RGBA = (1.0, 0.8, 0.0, 1.0)
 
 
 def _child_main(job_path: str) -> int:
-    import numpy as np  # noqa: F401  (fail early and clearly if the environment is broken)
-
     spec = json.loads(Path(job_path).read_text())
     width, height = spec["width"], spec["height"]
     import mujoco  # MUJOCO_GL decides the backend here

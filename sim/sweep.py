@@ -3,7 +3,7 @@
 `analysis.sweep` computes tau_eq over the swept poses and payloads (no MuJoCo).
 Here the K worst of them are proven in simulation: each becomes a `CaseSpec`
 whose claimed torque is the SWEEP's own tau (so the numbers in the map are what
-is tested, not a recomputation), `sim.check.prepare_case` + `run_prepared` run
+is tested, not a recomputation), `sim.check.prepare_cases` + `run_prepared` run
 them all in one `mujoco.rollout` call on every core, and a pose counts as held
 when both the sweep's torque and the check's own analytic torque pass.
 `save_npz` writes the map as named arrays, `plot_map` the picture.
@@ -79,7 +79,7 @@ def verify(result: SweepResult, arm: ArmModel, model_path, k: int = 5, *, durati
            timestep: float | None = None, tolerance: float | None = None, nthread: int | None = None,
            picks=None) -> list[Verification]:
     """Simulate the ``k`` worst poses of ``result`` (or the given (pose, payload) ``picks``)."""
-    from sim.check import prepare_case, run_prepared
+    from sim.check import prepare_cases, run_prepared
     from sim.model import prepare
 
     duration = DEFAULT_CHECK["duration"] if duration is None else duration
@@ -91,7 +91,7 @@ def verify(result: SweepResult, arm: ArmModel, model_path, k: int = 5, *, durati
     model_path = Path(model_path).resolve()
     cases = cases_for(result, arm, model_path, picks, duration=duration, timestep=timestep, tolerance=tolerance)
     cm = prepare(arm, path=model_path, timestep=timestep)
-    items = [prepare_case(c, arm, cm) for c in cases]
+    items = prepare_cases(cases, arm, cm)
     out = []
     for (p, kk), c, r in zip(picks, cases, run_prepared(items, nthread=nthread)):
         reasons = []

@@ -11,7 +11,6 @@ import importlib.util
 import math
 import sys
 import textwrap
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,7 +27,6 @@ from sim.report import (
     build_markdown,
     comparable,
     entries_for,
-    load_notes,
     numbers,
     tau_report_S,
 )

@@ -60,13 +60,7 @@ def project_model(arm: ArmModel) -> mujoco.MjModel:
     return build_model(arm)
 
 
-BUILDERS = [pytest.param(local_model, id="local-mjspec")]
-try:  # the other engineer's builder, when it is there
-    import models.mjcf  # noqa: F401
-
-    BUILDERS.append(pytest.param(project_model, id="models.mjcf"))
-except Exception:  # pragma: no cover - depends on the tree
-    pass
+BUILDERS = [pytest.param(local_model, id="local-mjspec"), pytest.param(project_model, id="models.mjcf")]
 
 
 def quiet(model: mujoco.MjModel) -> mujoco.MjModel:
