@@ -129,13 +129,22 @@ def horizon_and_resolution(*, time, response: Response, tolerance: float, tau_sc
     return last, horizon, method, resolution
 
 
+LINEAR_DRIFT = 1e-3  # rad | m: the linear model is trusted while |drift| stays below this
+
+
 def implied_torque_error(G: np.ndarray, drift: np.ndarray) -> np.ndarray:
-    """Least-squares dtau with drift(t) ~ G(t) dtau. G (nt x nq x nq), drift (nt x nq) -> (nq,)."""
+    """Least-squares dtau with drift(t) ~ G(t) dtau. G (nt x nq x nq), drift (nt x nq) -> (nq,).
+
+    Only the leading samples where the drift is still small (``LINEAR_DRIFT``) are
+    fitted: further out an unstable pose's drift is no longer linear in dtau.
+    """
     nq = drift.shape[1] if drift.ndim == 2 else 0
-    if nq == 0 or not np.all(np.isfinite(drift)):
+    if nq == 0 or not np.all(np.isfinite(drift[:2])):
         return np.full(nq, np.nan)
-    A = G.reshape(-1, nq)
-    b = drift.reshape(-1)
+    small = np.maximum.accumulate(np.max(np.abs(np.nan_to_num(drift, nan=np.inf)), axis=1)) <= LINEAR_DRIFT
+    n = max(int(np.sum(small)), min(3, len(drift)))
+    A = G[:n].reshape(-1, nq)
+    b = drift[:n].reshape(-1)
     if not np.any(A):
         return np.zeros(nq)
     sol, *_ = np.linalg.lstsq(A, b, rcond=None)

@@ -367,3 +367,16 @@ def test_seed_report_ex1_p1_at_its_joint_limit_cannot_hold_a_wrong_torque():
     assert exact.passed and any("joint limit" in n for n in exact.notes)
     for delta in ([0, -0.01 * it.tau_eq[1]], [0, +0.01 * it.tau_eq[1]], [0.01 * it.tau_eq[0], 0]):
         assert not run_with([it], [delta])[0].passed, delta
+
+
+def test_implied_torque_error_recovers_an_injected_error_with_off_centre_loads(arms):
+    """The verdict's linear model (M, K of the loads as simulated) explains the simulated drift:
+    the implied torque error of tau_eq + dtau is dtau, here where the two stiffnesses (loads following their
+    points, loads as simulated) really differ."""
+    sc, items = prepared(scenario(arms, BASIC))
+    it = items[0]  # gravity plus two loads off their centres of mass
+    assert np.max(np.abs(it.K - it.K_sim)) > 1e-3 * np.max(np.abs(it.K_sim))
+    dtau = np.array([2e-4, -1e-4])  # N m, hundreds of resolutions
+    r = run_with([it], [dtau])[0]
+    assert not r.passed
+    np.testing.assert_allclose(r.analytic.verdict.implied_error, dtau, rtol=0.05)
