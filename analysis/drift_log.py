@@ -5,7 +5,7 @@ every case in it. This module owns the *layout* (topic names, schema names, the
 time epoch, the metadata keys) that the writer follows, and reads a log into
 numpy arrays for notebooks and for ``eqcheck inspect`` / ``eqcheck plot``::
 
-    from analysis.drift_log import load_log, residual_torque, stability
+    from eqcheck.analysis.drift_log import load_log, residual_torque, stability
     log = load_log("logs/seed_report-20250101T120000.000000Z.mcap")
     case = log["ex1-p5"]
     case.time, case.q, case.drift              # analytic run, (nt,), (nt x nq)
@@ -37,8 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.linear import classify
-from models.errors import InputError
+from eqcheck.analysis.linear import classify
+from eqcheck.models.errors import InputError
 
 # --------------------------------------------------------------------------------------
 # layout shared with the writer (sim/mcap_log.py)

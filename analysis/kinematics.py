@@ -25,8 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models.arm import PRISMATIC, REVOLUTE, ArmModel
-from models.transforms import quat_to_mat, skew
+from eqcheck.models.arm import PRISMATIC, REVOLUTE, ArmModel
+from eqcheck.models.transforms import quat_to_mat, skew
 
 __all__ = [
     "Kinematics",

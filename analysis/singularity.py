@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from analysis.kinematics import (
+from eqcheck.analysis.kinematics import (
     _check_body,
     _check_point,
     _fk_flat,
@@ -27,7 +27,7 @@ from analysis.kinematics import (
     jacobian_at,
     topology,
 )
-from models.arm import ArmModel
+from eqcheck.models.arm import ArmModel
 
 __all__ = ["SingularityReport", "analyse", "describe_wrench"]
 

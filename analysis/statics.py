@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from analysis.kinematics import (
+from eqcheck.analysis.kinematics import (
     Topology,
     _check_body,
     _check_point,
@@ -46,8 +46,8 @@ from analysis.kinematics import (
     jacobian_at,
     topology,
 )
-from analysis.wrench import LoadBatch, as_load_batch, shift_moment, shift_wrench
-from models.arm import ArmModel
+from eqcheck.analysis.wrench import LoadBatch, as_load_batch, shift_moment, shift_wrench
+from eqcheck.models.arm import ArmModel
 
 __all__ = [
     "CHUNK",

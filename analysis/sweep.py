@@ -40,10 +40,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from analysis.kinematics import topology
-from analysis.wrench import Load
-from models.arm import PRISMATIC, ArmModel
-from models.errors import InputError
+from eqcheck.analysis.kinematics import topology
+from eqcheck.analysis.wrench import Load
+from eqcheck.models.arm import PRISMATIC, ArmModel
+from eqcheck.models.errors import InputError
 
 __all__ = [
     "Axis",
@@ -772,7 +772,7 @@ def tau_chunk(arm: ArmModel, q: np.ndarray, loads=(), payload: Payload | None = 
         t = _kernel(arm, cols)(q)
         base, per_kg = t[:, 0], (t[:, 1] if unit else None)
     elif method in ("jacobian", "recursive"):
-        from analysis.statics import tau_eq_jacobian, tau_eq_recursive
+        from eqcheck.analysis.statics import tau_eq_jacobian, tau_eq_recursive
 
         fn = tau_eq_jacobian if method == "jacobian" else (lambda a, x, ld, gravity: tau_eq_recursive(
             a, x, ld, gravity=gravity).tau)

@@ -24,8 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from analysis.kinematics import cross
-from models.arm import ArmModel
+from eqcheck.analysis.kinematics import cross
+from eqcheck.models.arm import ArmModel
 
 __all__ = [
     "Load",

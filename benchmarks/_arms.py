@@ -11,8 +11,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from models.arm import ArmModel, Body, Joint, Motor  # noqa: E402
-from models.mjcf import load_arm  # noqa: E402
+from eqcheck.models.arm import ArmModel, Body, Joint, Motor  # noqa: E402
+from eqcheck.models.mjcf import load_arm  # noqa: E402
 
 
 def seed_arm() -> ArmModel:

@@ -23,10 +23,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from models.scenario import load_scenario  # noqa: E402
-from sim.check import check_scenario  # noqa: E402
-import sim.mcap_log as mcap_log  # noqa: E402
-from sim.mcap_log import AUTO, AUTO_FRAMES, CHUNK_SIZE, write_log  # noqa: E402
+from eqcheck.models.scenario import load_scenario  # noqa: E402
+from eqcheck.sim.check import check_scenario  # noqa: E402
+import eqcheck.sim.mcap_log.steps as mcap_log  # noqa: E402  (AUTO_FRAMES lives there)
+from eqcheck.sim.mcap_log import AUTO, AUTO_FRAMES, write_log
+from eqcheck.sim.mcap_log.write import CHUNK_SIZE  # noqa: E402
 
 SEED = ROOT / "models" / "scenarios" / "seed_report.toml"
 FALLBACK = ROOT / "tests" / "fixtures_logs" / "scenario.toml"

@@ -30,10 +30,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _arms import best_of, chain, machine, seed_arm  # noqa: E402
 
-from analysis.statics import tau_eq_jacobian, tau_eq_recursive  # noqa: E402
-from analysis.sweep import StaticKernel, make_spec, sweep  # noqa: E402
-from analysis.wrench import Load  # noqa: E402
-from models.mjcf import write_mjcf  # noqa: E402
+from eqcheck.analysis.statics import tau_eq_jacobian, tau_eq_recursive  # noqa: E402
+from eqcheck.analysis.sweep import StaticKernel, make_spec, sweep  # noqa: E402
+from eqcheck.analysis.wrench import Load  # noqa: E402
+from eqcheck.models.mjcf import write_mjcf  # noqa: E402
 
 
 def pinocchio_model(arm, tmp: Path):

@@ -27,10 +27,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _arms import best_of, chain, machine  # noqa: E402
 
-from analysis.statics import tau_eq_jacobian, tau_eq_recursive  # noqa: E402
-from analysis.sweep import StaticKernel  # noqa: E402
-from analysis.wrench import Load  # noqa: E402
-from models.scenario import CaseSpec  # noqa: E402
+from eqcheck.analysis.statics import tau_eq_jacobian, tau_eq_recursive  # noqa: E402
+from eqcheck.analysis.sweep import StaticKernel  # noqa: E402
+from eqcheck.analysis.wrench import Load  # noqa: E402
+from eqcheck.models.scenario import CaseSpec  # noqa: E402
 
 NQS = (2, 7, 20)
 SIM_SCALE = 0.1  # simulated poses: within 10 % of the limits around the hanging pose (no divergence)
@@ -75,7 +75,7 @@ def analytic(repeat: int, npose: int, counts) -> None:
     arm = chain(7)
     loads = tip_load(arm)
     kern = StaticKernel(arm, [(True, loads)])
-    print(f"\nanalytic, 7 joints: total seconds and microseconds per pose vs number of poses")
+    print("\nanalytic, 7 joints: total seconds and microseconds per pose vs number of poses")
     print(f"{'poses':>7s} {'kernel s':>10s} {'us/pose':>8s} {'jacobian s':>11s} {'us/pose':>8s} "
           f"{'recursive s':>12s} {'us/pose':>8s}")
     for n in counts:
@@ -98,8 +98,8 @@ def _cases(arm, n, nstep, timestep=0.001):
 def simulation(repeat: int, counts) -> None:
     import mujoco
 
-    from sim.check import controls_for, prepare_case, run_prepared, simulate_batch
-    from sim.model import prepare
+    from eqcheck.sim.check import controls_for, prepare_case, run_prepared, simulate_batch
+    from eqcheck.sim.model import prepare
 
     nthread = os.cpu_count() or 1
     print(f"\nsimulation (mujoco {mujoco.__version__}, rollout on {nthread} threads)")

@@ -22,9 +22,9 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from analysis.statics import CHUNK, tau_eq_jacobian, tau_eq_recursive  # noqa: E402
-from analysis.wrench import Load, LoadBatch  # noqa: E402
-from models.arm import ArmModel, Body, Joint  # noqa: E402
+from eqcheck.analysis.statics import CHUNK, tau_eq_jacobian, tau_eq_recursive  # noqa: E402
+from eqcheck.analysis.wrench import Load, LoadBatch  # noqa: E402
+from eqcheck.models.arm import ArmModel, Body, Joint  # noqa: E402
 
 I3 = ((1e-2, 0.0, 0.0), (0.0, 1e-2, 0.0), (0.0, 0.0, 1e-2))
 

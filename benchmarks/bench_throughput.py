@@ -34,11 +34,11 @@ from _arms import REPO, best_of, machine  # noqa: E402
 
 import mujoco  # noqa: E402
 
-from analysis.statics import tau_eq_jacobian  # noqa: E402
-from models.scenario import load_scenario  # noqa: E402
-from sim.check import controls_for, prepare_cases, resolve_loads, run_prepared  # noqa: E402
-from sim.model import prepare  # noqa: E402
-from sim.wrenches import xfrc_applied  # noqa: E402
+from eqcheck.analysis.statics import tau_eq_jacobian  # noqa: E402
+from eqcheck.models.scenario import load_scenario  # noqa: E402
+from eqcheck.sim.check import controls_for, prepare_cases, resolve_loads, run_prepared  # noqa: E402
+from eqcheck.sim.model import prepare  # noqa: E402
+from eqcheck.sim.wrenches import xfrc_applied  # noqa: E402
 
 
 def write_scenario(d: Path, ncase: int, duration: float, timestep: float) -> Path:
@@ -102,7 +102,7 @@ def main(argv=None) -> int:
             items = prepare_cases(sc.cases, arm, cm)
             results = run_prepared(items, nthread=nthread)
             if log:
-                from sim.mcap_log import write_log
+                from eqcheck.sim.mcap_log import write_log
 
                 write_log(results, scenario=sc, log_dir=d / "logs", decimate=log)
             return results
@@ -117,7 +117,7 @@ def main(argv=None) -> int:
         rows.append(("project: run_prepared only (rollout)", best_of(lambda: run_prepared(items, nthread=nthread),
                                                                       args.repeat)))
         rows.append(("project, rollout 1 thread", best_of(lambda: run_prepared(items, nthread=1), args.repeat)))
-        has_log = (REPO / "sim" / "mcap_log.py").is_file()
+        has_log = (REPO / "sim" / "mcap_log").is_dir()
         if has_log:
             rows.append(("project + MCAP log (every step)", best_of(lambda: project(1), args.repeat)))
             rows.append(("project + MCAP log (--log-every 10)", best_of(lambda: project(10), args.repeat)))
@@ -139,7 +139,7 @@ def main(argv=None) -> int:
             for label, t in rows[4:]:
                 print(f"logging overhead, {label.split('(')[1].rstrip(')')}: {100 * (t - t_proj) / t_proj:.1f} %")
         else:
-            print("sim/mcap_log.py not found: logging not measured")
+            print("sim/mcap_log/ not found: logging not measured")
     return 0
 
 

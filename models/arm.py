@@ -177,7 +177,7 @@ class ArmModel:
         ``pos`` and ``rot`` place the named frame in its body's frame; for a body
         name they are the identity. ValueError names the known names otherwise.
         """
-        from models.transforms import quat_to_mat
+        from eqcheck.models.transforms import quat_to_mat
 
         for i, b in enumerate(self.bodies):
             if b.name == name:

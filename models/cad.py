@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
-from models import units
-from models.arm import JOINT_KINDS, PRISMATIC, ArmModel, Body, Geometry, Joint, Motor, PartFrame
-from models.errors import InputError, fmt
-from models.tomlread import Reader, load_toml
-from models.transforms import (
+from eqcheck.models import units
+from eqcheck.models.arm import JOINT_KINDS, PRISMATIC, ArmModel, Body, Geometry, Joint, Motor, PartFrame
+from eqcheck.models.errors import InputError, fmt
+from eqcheck.models.tomlread import Reader, load_toml
+from eqcheck.models.transforms import (
     as_tuple,
     axis_angle_to_mat,
     combine_inertials,
@@ -350,6 +350,6 @@ def _place_geometry(g: Geometry, pos: np.ndarray, rot: np.ndarray) -> Geometry:
 
 def load_arm(path: str | Path) -> ArmModel:
     """An `ArmModel` from a CAD parameter file (.toml) or an MJCF file (.xml)."""
-    from models.mjcf import load_arm as _load
+    from eqcheck.models.mjcf import load_arm as _load
 
     return _load(path)

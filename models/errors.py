@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 
-class InputError(ValueError):
+class EqcheckError(Exception):
+    """The root of eqcheck's own errors (catch this to catch any of them)."""
+
+
+class InputError(EqcheckError, ValueError):
     """Bad input: ``str(err)`` is one line ``FILE: FIELD: what is wrong``.
 
     The CLI prints that line and exits with status 2, without a traceback.

@@ -14,9 +14,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from models.arm import PRISMATIC, REVOLUTE, ArmModel, Body, Geometry, Joint, Motor, PartFrame
-from models.errors import InputError
-from models.transforms import quat_to_mat
+from eqcheck.models.arm import PRISMATIC, REVOLUTE, ArmModel, Body, Geometry, Joint, Motor, PartFrame
+from eqcheck.models.errors import InputError
+from eqcheck.models.transforms import quat_to_mat
 
 VISUAL_CLASS = "visual"
 _GEOM = {
@@ -300,7 +300,7 @@ def arm_from_mjcf(path: str | Path) -> ArmModel:
 
 def load_arm(path: str | Path) -> ArmModel:
     """An `ArmModel` from a CAD parameter file (.toml) or an MJCF file (.xml)."""
-    from models.cad import read_cad
+    from eqcheck.models.cad import read_cad
 
     suffix = Path(path).suffix.lower()
     if suffix == ".toml":

@@ -27,10 +27,10 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from models import units
-from models.arm import PRISMATIC, ArmModel
-from models.errors import InputError, fmt
-from models.tomlread import Reader, load_toml
+from eqcheck.models import units
+from eqcheck.models.arm import PRISMATIC, ArmModel
+from eqcheck.models.errors import InputError, fmt
+from eqcheck.models.tomlread import Reader, load_toml
 
 TOP_KEYS = {"model", "units", "check", "case", "description", "name"}
 CHECK_KEYS = {"duration", "timestep", "tolerance"}
@@ -103,7 +103,7 @@ def load_scenario(path: str | Path, *, overrides: dict | None = None, arm_loader
     model file.
     """
     if arm_loader is None:
-        from models.mjcf import load_arm as arm_loader
+        from eqcheck.models.mjcf import load_arm as arm_loader
     file = str(path)
     base = Path(path).resolve().parent
     top = Reader(file, load_toml(path))

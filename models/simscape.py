@@ -44,10 +44,10 @@ from pathlib import Path
 
 import numpy as np
 
-from models.errors import InputError, fmt
-from models.simscape_m import DataFile, Entry, parse_datafile, read_text
-from models.simscape_xml import ImportXml, read_import_xml
-from models.transforms import axis_angle_to_mat, inertia_matrix, inertia_problem, rot_to_rotvec
+from eqcheck.models.errors import InputError, fmt
+from eqcheck.models.simscape_m import DataFile, Entry, parse_datafile, read_text
+from eqcheck.models.simscape_xml import ImportXml, read_import_xml
+from eqcheck.models.transforms import axis_angle_to_mat, inertia_matrix, inertia_problem, rot_to_rotvec
 
 WORLD = ""  # an empty side of an ID is the world
 DEFAULT_GRAVITY = (0.0, 0.0, -9.80665)
@@ -930,7 +930,7 @@ def write_import(datafile: str | Path, *, xml=None, out_toml: str | Path, gravit
     written atomically. Bad input raises `InputError` naming the file, the line
     (or field) and the text.
     """
-    from models.cad import read_cad
+    from eqcheck.models.cad import read_cad
 
     out = Path(out_toml)
     if out.suffix.lower() != ".toml":

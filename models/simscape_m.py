@@ -25,8 +25,8 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from models import units
-from models.errors import InputError
+from eqcheck.models import units
+from eqcheck.models.errors import InputError
 
 LENGTH, MASS, ANGLE, INERTIA, VELOCITY, ANGULAR_VELOCITY, NONE, STRING = (
     "length", "mass", "angle", "inertia", "velocity", "angular velocity", "dimensionless", "string")

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from models.errors import InputError, fmt
-from models.transforms import inertia_matrix
+from eqcheck.models.errors import InputError, fmt
+from eqcheck.models.transforms import inertia_matrix
 
 XML_LENGTH = {"meter": 1.0, "centimeter": 1e-2, "millimeter": 1e-3, "inch": 0.0254, "foot": 0.3048}
 XML_MASS = {"kilogram": 1.0, "gram": 1e-3, "pound": 0.45359237, "pound-mass": 0.45359237}

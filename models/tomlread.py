@@ -9,7 +9,7 @@ import math
 import tomllib
 from pathlib import Path
 
-from models.errors import InputError, fmt
+from eqcheck.models.errors import InputError, fmt
 
 _MISSING = object()
 

@@ -1,1 +1,1 @@
-"""What MuJoCo *does*: headless runs, wrenches, drift verdicts, MCAP writing, the CLI."""
+"""What MuJoCo *does*: the headless check, wrenches, drift verdicts, MCAP writing."""

@@ -19,15 +19,15 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from analysis.kinematics import forward_kinematics, topology
-from analysis.statics import tau_eq_jacobian, tau_eq_recursive
-from analysis.wrench import Load, LoadBatch, resolve_load
-from models.arm import ArmModel
-from models.scenario import CaseSpec, Scenario
-from sim.model import CheckModel, prepare
-from analysis.linear import Response, Stability, linear_response, linear_responses
-from sim.verdict import Verdict, horizon_and_resolution, judge
-from sim.wrenches import generalized_load, xfrc_applied
+from eqcheck.analysis.kinematics import forward_kinematics, topology
+from eqcheck.analysis.statics import tau_eq_jacobian, tau_eq_recursive
+from eqcheck.analysis.wrench import Load, LoadBatch, resolve_load
+from eqcheck.models.arm import ArmModel
+from eqcheck.models.scenario import CaseSpec, Scenario
+from eqcheck.sim.model import CheckModel, prepare
+from eqcheck.analysis.linear import Response, Stability, linear_response, linear_responses
+from eqcheck.sim.verdict import Verdict, horizon_and_resolution, judge
+from eqcheck.sim.wrenches import generalized_load, xfrc_applied
 
 CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
@@ -543,6 +543,8 @@ def analytic_only(scenario: Scenario) -> list[CaseResult]:
 
 
 def default_scenarios() -> list[Path]:
-    """The shipped seed-report scenario(s)."""
-    here = Path(__file__).resolve().parent.parent / "models" / "scenarios"
-    return sorted(here.glob("*.toml"))
+    """The shipped seed-report scenario(s), found inside the installed package."""
+    from importlib.resources import as_file, files
+
+    with as_file(files("eqcheck.models.scenarios")) as here:
+        return sorted(Path(here).glob("*.toml"))

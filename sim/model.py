@@ -16,9 +16,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from models.arm import ArmModel
-from models.errors import InputError
-from models.mjcf import build_spec
+from eqcheck.models.arm import ArmModel
+from eqcheck.models.errors import InputError
+from eqcheck.models.mjcf import build_spec
 
 DISABLED = (
     mujoco.mjtDisableBit.mjDSBL_CONTACT,

@@ -17,11 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.sweep import SweepResult
-from models.arm import PRISMATIC, ArmModel
-from models.scenario import DEFAULT_CHECK, CaseSpec, LoadSpec
+from eqcheck.analysis.sweep import SweepResult
+from eqcheck.models.arm import ArmModel
+from eqcheck.models.scenario import DEFAULT_CHECK, CaseSpec, LoadSpec
 
-__all__ = ["Verification", "verify", "save_npz", "plot_map", "cases_for"]
+__all__ = ["Verification", "verify", "save_npz", "cases_for"]
 
 
 @dataclass(frozen=True)
@@ -79,8 +79,8 @@ def verify(result: SweepResult, arm: ArmModel, model_path, k: int = 5, *, durati
            timestep: float | None = None, tolerance: float | None = None, nthread: int | None = None,
            picks=None) -> list[Verification]:
     """Simulate the ``k`` worst poses of ``result`` (or the given (pose, payload) ``picks``)."""
-    from sim.check import prepare_cases, run_prepared
-    from sim.model import prepare
+    from eqcheck.sim.check import prepare_cases, run_prepared
+    from eqcheck.sim.model import prepare
 
     duration = DEFAULT_CHECK["duration"] if duration is None else duration
     timestep = DEFAULT_CHECK["timestep"] if timestep is None else timestep
@@ -135,81 +135,4 @@ def save_npz(result: SweepResult, path, **extra) -> Path:
         arrays[f"axis_{a.joint}"] = a.values() if spec.mode == "grid" else np.array([a.start, a.stop])
     arrays.update(extra)
     np.savez_compressed(path, **arrays)
-    return path
-
-
-def _display(kind: str, angle_unit: str, length_unit: str) -> tuple[float, str]:
-    from models import units
-
-    if kind == PRISMATIC:
-        return units.LENGTH[length_unit], length_unit
-    return units.ANGLE[angle_unit], angle_unit
-
-
-def plot_map(result: SweepResult, path, *, angle_unit: str = "deg", length_unit: str = "m", title: str = "") -> Path:
-    """A PNG: heat maps over the two swept joints (grid with 2 swept joints), curves (1),
-    or per-joint histograms of |tau| (anything else). The colour is the headroom
-    (capacity - |tau|) of rated joints and |tau| of unrated ones, at the worst payload."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    spec = result.spec
-    nq = len(result.joint_names)
-    swept = spec.swept_joints
-    absd = np.abs(result.tau).max(axis=1)  # worst payload per pose: (npose x nq)
-    rated = np.isfinite(result.capacity)
-    ncol = min(nq, 3) or 1
-    nrow = max(1, math.ceil(nq / ncol))
-    fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 3.8 * nrow), squeeze=False)
-    worst = result.worst()
-    for j in range(nq):
-        ax = axes[j // ncol][j % ncol]
-        name = result.joint_names[j]
-        eff = "N" if result.joint_kinds[j] == PRISMATIC else "N m"
-        val = result.capacity[j] - absd[:, j] if rated[j] else absd[:, j]
-        label = f"headroom {eff}" if rated[j] else f"|tau| {eff} (unrated)"
-        if spec.mode == "grid" and len(swept) == 2:
-            a, b = swept
-            fa, ua = _display(result.joint_kinds[a], angle_unit, length_unit)
-            fb, ub = _display(result.joint_kinds[b], angle_unit, length_unit)
-            va, vb = spec.axes[a].values() / fa, spec.axes[b].values() / fb
-            grid = val.reshape(spec.grid_shape)
-            # move the two swept axes last; the other axes have one value each
-            img = np.moveaxis(grid, (a, b), (-2, -1)).reshape(len(va), len(vb))
-            cmap = "RdYlGn" if rated[j] else "viridis"
-            mesh = ax.pcolormesh(vb, va, img, shading="nearest", cmap=cmap)
-            fig.colorbar(mesh, ax=ax, label=label)
-            w = worst[j]
-            ax.plot(w["q"][b] / fb, w["q"][a] / fa, "k*", ms=12, label="worst")
-            if rated[j] and img.min() < 0 < img.max():
-                ax.contour(vb, va, img, levels=[0.0], colors="k", linewidths=1.0)
-            ax.set_xlabel(f"{result.joint_names[b]} ({ub})")
-            ax.set_ylabel(f"{result.joint_names[a]} ({ua})")
-            ax.legend(loc="upper right", fontsize=7)
-        elif spec.mode == "grid" and len(swept) == 1:
-            a = swept[0]
-            fa, ua = _display(result.joint_kinds[a], angle_unit, length_unit)
-            ax.plot(result.q[:, a] / fa, val, "-")
-            ax.set_xlabel(f"{result.joint_names[a]} ({ua})")
-            ax.set_ylabel(label)
-            if rated[j]:
-                ax.axhline(0.0, color="r", lw=0.8)
-        else:
-            ax.hist(absd[:, j], bins=60, color="tab:blue", alpha=0.8)
-            if rated[j]:
-                ax.axvline(result.capacity[j], color="r", lw=1.2, label="capacity")
-                ax.legend(fontsize=7)
-            ax.set_xlabel(f"|tau| {eff}")
-            ax.set_ylabel("poses")
-        ax.set_title(f"{name}: worst |tau| = {worst[j]['abs_tau']:.4g} {eff}", fontsize=9)
-    for j in range(nq, nrow * ncol):
-        axes[j // ncol][j % ncol].axis("off")
-    fig.suptitle(title or f"{spec.mode} sweep: {result.q.shape[0]} poses x {len(result.payload_masses)} payloads",
-                 fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from analysis.linear import Response
+from eqcheck.analysis.linear import Response
 
 EPS = np.finfo(float).eps
 ROUNDOFF = 100.0  # round-off floor in units of eps x torque scale

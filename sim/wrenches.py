@@ -10,7 +10,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from analysis.wrench import Load
+from eqcheck.analysis.wrench import Load
 
 
 def xfrc_applied(model: mujoco.MjModel, data: mujoco.MjData, loads: tuple[Load, ...]) -> np.ndarray:

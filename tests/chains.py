@@ -17,9 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 from hypothesis import strategies as st
 
-from analysis.wrench import Load
-from models.arm import PRISMATIC, REVOLUTE, ArmModel, Body, Joint
-from models.transforms import quat_to_mat
+from eqcheck.analysis.wrench import Load
+from eqcheck.models.arm import PRISMATIC, REVOLUTE, ArmModel, Body, Joint
+from eqcheck.models.transforms import quat_to_mat
 
 MAX_JOINTS = 8
 
@@ -196,7 +196,7 @@ def tau_scale(arm: ArmModel, q, loads, gravity=True) -> np.ndarray:
     relative to the size of the terms it sums, not to their (possibly cancelling)
     total.
     """
-    from analysis.kinematics import forward_kinematics, point_jacobian
+    from eqcheck.analysis.kinematics import forward_kinematics, point_jacobian
 
     q = np.asarray(q, float)
     kin = forward_kinematics(arm, q)

@@ -11,10 +11,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from models.cad import read_cad
-from models.errors import InputError
-from models.mjcf import arm_from_mjcf, build_model, load_arm, write_mjcf
-from models.transforms import axis_angle_to_mat, quat_to_mat
+from eqcheck.models.cad import read_cad
+from eqcheck.models.errors import InputError
+from eqcheck.models.mjcf import arm_from_mjcf, build_model, load_arm, write_mjcf
+from eqcheck.models.transforms import axis_angle_to_mat, quat_to_mat
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -213,7 +213,7 @@ def test_mjcf_input_of_hand_written_three_link_arm(tmp_path):
     # rebuilding from the derived description gives the same compiled physics
     rebuilt = build_model(arm)
     np.testing.assert_allclose(rebuilt.body_mass, model.body_mass)
-    from models.mjcf import arm_from_mjmodel
+    from eqcheck.models.mjcf import arm_from_mjmodel
 
     for a, b in zip(arm.bodies, arm_from_mjmodel(rebuilt).bodies):  # principal axes may be reordered
         np.testing.assert_allclose(np.array(b.inertia), np.array(a.inertia), rtol=1e-10, atol=1e-15)
@@ -298,7 +298,7 @@ def test_messages_are_distinct():
 
 
 def _cli(*args, cwd=REPO):
-    return subprocess.run([sys.executable, "-m", "sim.cli", *args], capture_output=True, text=True, cwd=cwd)
+    return subprocess.run([sys.executable, "-P", "-m", "eqcheck", *args], capture_output=True, text=True, cwd=cwd)
 
 
 def test_cli_build_writes_loadable_mjcf(arm_file, tmp_path):

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from arms import PR, RR
-from models.scenario import load_scenario
-from sim.check import check_scenario, prepare_case, run_prepared
-from sim.model import prepare
+from eqcheck.models.scenario import load_scenario
+from eqcheck.sim.check import check_scenario, prepare_case, run_prepared
+from eqcheck.sim.model import prepare
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -147,10 +147,10 @@ def test_joint_limit_cannot_hold_a_wrong_torque(arms):
 
 def test_off_centre_load_equals_force_plus_shifted_moment_at_com(arms):
     """The same load given at a point, or at the centre of mass with its moment shifted, gives the same run."""
-    from models.cad import read_cad
+    from eqcheck.models.cad import read_cad
 
     arm = read_cad(arms / "rr.toml")
-    from analysis.kinematics import forward_kinematics
+    from eqcheck.analysis.kinematics import forward_kinematics
 
     q = np.radians([40.0, 25.0])
     kin = forward_kinematics(arm, q)
@@ -303,7 +303,7 @@ BAD_SCENARIOS = [
 @pytest.mark.parametrize("label,text,field,message", BAD_SCENARIOS, ids=[b[0] for b in BAD_SCENARIOS])
 def test_bad_scenario_exit_2_with_its_own_message(arms, label, text, field, message):
     path = scenario(arms, text, "bad.toml")
-    res = subprocess.run([sys.executable, "-m", "sim.cli", "run", str(path), "--no-log"], capture_output=True,
+    res = subprocess.run([sys.executable, "-P", "-m", "eqcheck", "run", str(path), "--no-log"], capture_output=True,
                          text=True, cwd=REPO)
     assert res.returncode == 2, res.stdout + res.stderr
     assert "Traceback" not in res.stderr
@@ -313,7 +313,7 @@ def test_bad_scenario_exit_2_with_its_own_message(arms, label, text, field, mess
 
 def test_cli_json_contract(arms):
     path = scenario(arms, BASIC)
-    res = subprocess.run([sys.executable, "-m", "sim.cli", "run", str(path), "--json", "--no-log"],
+    res = subprocess.run([sys.executable, "-P", "-m", "eqcheck", "run", str(path), "--json", "--no-log"],
                          capture_output=True, text=True, cwd=REPO)
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout)
@@ -324,7 +324,7 @@ def test_cli_json_contract(arms):
     assert out["cases"][0]["claimed"]["passed"] is False
     assert set(out["cases"][0]["claimed"]) >= {"tau", "max_drift", "passed"}
     assert out["cases"][1]["claimed"] is None
-    res = subprocess.run([sys.executable, "-m", "sim.cli", "torques", str(path), "--json"],
+    res = subprocess.run([sys.executable, "-P", "-m", "eqcheck", "torques", str(path), "--json"],
                          capture_output=True, text=True, cwd=REPO)
     t = json.loads(res.stdout)["cases"][0]
     assert "max_drift" not in t and {"tau_eq", "tau_recursive", "tau_mujoco", "singularities", "reactions"} <= set(t)
@@ -335,7 +335,7 @@ def test_cli_exit_1_when_a_case_fails(arms):
     text = (arms / "rr.toml").read_text().replace("rating = 1e5", "rating = 50")
     write(arms, "weak.toml", text)
     path = scenario(arms, 'model = "weak.toml"\n[[case]]\nname = "s"\nq = [0.2, 0.2]\n')
-    res = subprocess.run([sys.executable, "-m", "sim.cli", "run", str(path), "--no-log"], capture_output=True,
+    res = subprocess.run([sys.executable, "-P", "-m", "eqcheck", "run", str(path), "--no-log"], capture_output=True,
                          text=True, cwd=REPO)
     assert res.returncode == 1 and "saturated" in res.stdout
 
@@ -343,7 +343,7 @@ def test_cli_exit_1_when_a_case_fails(arms):
 def test_logged_effort_equals_mujoco_actuator_force_also_when_clamped(arms):
     import mujoco
 
-    from sim.check import controls_for, joint_effort
+    from eqcheck.sim.check import controls_for, joint_effort
 
     text = (arms / "rr.toml").read_text().replace("rating = 1e5", "rating = 50")
     write(arms, "weak.toml", text)

@@ -15,7 +15,7 @@ DATAFILE = DATA / "assembly_crust_crawler_DataFile.m"
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "sim.cli", *args], capture_output=True, text=True, cwd=REPO)
+    return subprocess.run([sys.executable, "-P", "-m", "eqcheck", *args], capture_output=True, text=True, cwd=REPO)
 
 
 @pytest.fixture

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from analysis.drift_log import load_log, residual_torque, stability
-from models.scenario import load_scenario
-from sim.cli import main
+from eqcheck.analysis.drift_log import load_log, residual_torque, stability
+from eqcheck.models.scenario import load_scenario
+from eqcheck.cli.main import main
 
 FIXTURES = Path(__file__).parent / "fixtures_logs"
 SCENARIO = FIXTURES / "scenario.toml"
@@ -20,8 +20,8 @@ SCENARIO = FIXTURES / "scenario.toml"
 
 @pytest.fixture(scope="module")
 def log_path(tmp_path_factory):
-    from sim.check import check_scenario
-    from sim.mcap_log import write_log
+    from eqcheck.sim.check import check_scenario
+    from eqcheck.sim.mcap_log import write_log
 
     sc = load_scenario(SCENARIO)
     return write_log(check_scenario(sc), scenario=sc, log_dir=tmp_path_factory.mktemp("logs"))
@@ -37,9 +37,9 @@ def _png_size(path: Path) -> tuple[int, int]:
 # -- residual torque from the drift --------------------------------------------------------------------------------
 def _injected_case(tmp_path: Path, text: str, dtau_of, *, duration=None):
     """Run a real check with tau_claimed = tau_eq + dtau through the library, log it, read it back."""
-    from sim.check import prepare_case, run_prepared
-    from sim.mcap_log import write_log
-    from sim.model import prepare
+    from eqcheck.sim.check import prepare_case, run_prepared
+    from eqcheck.sim.mcap_log import write_log
+    from eqcheck.sim.model import prepare
 
     (tmp_path / "arm_rr.toml").write_text((FIXTURES / "arm_rr.toml").read_text())
     (tmp_path / "arm_pr.toml").write_text((FIXTURES / "arm_pr.toml").read_text())
@@ -113,7 +113,7 @@ def test_residual_torque_recovers_an_injected_error_within_5_percent(tmp_path):
 
 
 def test_residual_from_a_decimated_log(tmp_path):
-    from sim.mcap_log import write_log
+    from eqcheck.sim.mcap_log import write_log
 
     log, results, dtaus = _injected_case(tmp_path, INJECT, lambda it: np.full(len(it.tau_eq), 3e-4))
     sc = load_scenario(tmp_path / "inject.toml")
@@ -206,7 +206,7 @@ def test_plot_writes_a_png_of_the_requested_size(log_path, tmp_path, capsys):
 
 
 def test_plot_default_size(log_path, tmp_path):
-    from analysis.plot import default_size
+    from eqcheck.report.plots import default_size
 
     out = tmp_path / "d.png"
     assert main(["plot", str(log_path), "-o", str(out), "--case", "reach"]) == 0
@@ -244,7 +244,7 @@ def test_run_writes_a_log_that_inspect_reads(tmp_path, capsys):
 
 
 def test_run_logs_the_auto_schedule_by_default(tmp_path, capsys):
-    from sim.mcap_log import AUTO_FRAMES, log_steps
+    from eqcheck.sim.mcap_log import AUTO_FRAMES, log_steps
 
     logs = tmp_path / "logs"
     assert main(["run", str(SCENARIO), "--log-dir", str(logs), "--duration", "0.2"]) == 0
@@ -279,16 +279,16 @@ def test_reading_needs_neither_mujoco_nor_sim(log_path, tmp_path):
 
     code = f"""
 import sys
-from analysis.drift_log import load_log, summarize, residual_torque
-from analysis.plot import plot_drift
+from eqcheck.analysis.drift_log import load_log, summarize, residual_torque
+from eqcheck.report.plots import plot_drift
 log = load_log({str(log_path)!r})
 summarize(log)
 residual_torque(log["reach"], "claimed")
 plot_drift(log, {str(tmp_path / "p.png")!r})
-bad = sorted(m for m in sys.modules if m == "mujoco" or m.startswith("mujoco.") or m == "sim" or m.startswith("sim."))
+bad = sorted(m for m in sys.modules if m == "mujoco" or m.startswith("mujoco.") or m == "eqcheck.sim" or m.startswith("eqcheck.sim."))
 assert not bad, bad
 """
     root = Path(__file__).resolve().parent.parent
-    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True)
+    out = subprocess.run([sys.executable, "-P", "-c", code], cwd=root, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "p.png").exists()

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 
-from analysis.kinematics import forward_kinematics, point_jacobian
-from analysis.wrench import twist_shifting_matrix
+from eqcheck.analysis.kinematics import forward_kinematics, point_jacobian
+from eqcheck.analysis.wrench import twist_shifting_matrix
 from chains import cases, make_case, random_q
-from models.arm import ArmModel, Body, Joint
-from models.transforms import axis_angle_to_mat, rot_to_rotvec
+from eqcheck.models.arm import ArmModel, Body, Joint
+from eqcheck.models.transforms import axis_angle_to_mat, rot_to_rotvec
 
 I3 = ((1e-3, 0.0, 0.0), (0.0, 1e-3, 0.0), (0.0, 0.0, 1e-3))
 SETTINGS = settings(max_examples=60, deadline=None)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.linear import _stepped, linear_response, linear_responses
+from eqcheck.analysis.linear import _stepped, linear_response, linear_responses
 
 
 @pytest.mark.parametrize("k", [-4.0, 0.0, 9.0])

@@ -10,10 +10,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from analysis import drift_log as L
-from analysis.drift_log import load_log, stability
-from models.errors import InputError
-from models.scenario import load_scenario
+from eqcheck.analysis import drift_log as L
+from eqcheck.analysis.drift_log import load_log, stability
+from eqcheck.models.errors import InputError
+from eqcheck.models.scenario import load_scenario
 
 FIXTURES = Path(__file__).parent / "fixtures_logs"
 SCENARIO = FIXTURES / "scenario.toml"
@@ -33,14 +33,14 @@ def scenario():
 
 @pytest.fixture(scope="module")
 def results(scenario):
-    from sim.check import check_scenario
+    from eqcheck.sim.check import check_scenario
 
     return check_scenario(scenario)
 
 
 @pytest.fixture(scope="module")
 def log_path(results, scenario, tmp_path_factory):
-    from sim.mcap_log import write_log
+    from eqcheck.sim.mcap_log import write_log
 
     return write_log(results, scenario=scenario, log_dir=tmp_path_factory.mktemp("logs"), decimate=1)
 
@@ -223,8 +223,8 @@ def test_messages_are_foxglove_shaped_and_timed(log_path, results):
     load = next(e for e in sc["entities"] if e["id"] == "load0")
     assert len(load["arrows"]) == 2
     # wrenches: the xfrc_applied each load became, equal to what the check applied
-    from sim.check import prepare_case
-    from sim.model import prepare
+    from eqcheck.sim.check import prepare_case
+    from eqcheck.sim.model import prepare
 
     cm = prepare(r.arm, path=r.case.model_path, timestep=r.case.timestep)
     xfrc = prepare_case(r.case, r.arm, cm).xfrc
@@ -238,14 +238,14 @@ def test_messages_are_foxglove_shaped_and_timed(log_path, results):
 
 
 def _mjcf(r) -> str:
-    from models.mjcf import build_spec
+    from eqcheck.models.mjcf import build_spec
 
     return build_spec(r.arm).to_xml()
 
 
 # -- options and edge cases ----------------------------------------------------------------------------------------
 def test_decimation_keeps_first_and_last(results, scenario, tmp_path):
-    from sim.mcap_log import write_log
+    from eqcheck.sim.mcap_log import write_log
 
     p = write_log(results, scenario=scenario, log_dir=tmp_path, decimate=7)
     log = load_log(p)
@@ -268,7 +268,7 @@ def test_default_log_schedule_keeps_the_physics(results, scenario, tmp_path):
     at growing spacing, the running max over every step, the exact verdict figures, the loads once per case."""
     from mcap.reader import make_reader
 
-    from sim.mcap_log import AUTO_FRAMES, log_steps, write_log
+    from eqcheck.sim.mcap_log import AUTO_FRAMES, log_steps, write_log
 
     p = write_log(results, scenario=scenario, log_dir=tmp_path)
     log = load_log(p)
@@ -301,7 +301,7 @@ def test_default_log_schedule_keeps_the_physics(results, scenario, tmp_path):
 def test_non_finite_values_are_null(results, scenario, tmp_path):
     from mcap.reader import make_reader
 
-    from sim.mcap_log import write_log
+    from eqcheck.sim.mcap_log import write_log
 
     r = results[0]
     q = np.array(r.analytic.q)
@@ -324,7 +324,7 @@ def test_non_finite_values_are_null(results, scenario, tmp_path):
 def test_interrupted_write_leaves_no_complete_looking_file(results, scenario, tmp_path, monkeypatch):
     import zstandard
 
-    from sim.mcap_log import write_log
+    from eqcheck.sim.mcap_log import write_log
 
     original = zstandard.compress
     calls = {"n": 0}
@@ -352,7 +352,7 @@ def test_interrupted_write_leaves_no_complete_looking_file(results, scenario, tm
 
 
 def test_two_logs_never_collide(results, scenario, tmp_path):
-    from sim.mcap_log import write_log
+    from eqcheck.sim.mcap_log import write_log
 
     a = write_log(results[:1], scenario=scenario, log_dir=tmp_path, name="same.mcap")
     b = write_log(results[:1], scenario=scenario, log_dir=tmp_path, name="same.mcap")
@@ -386,7 +386,7 @@ def test_corrupt_byte_is_input_error_and_partial_reads_the_rest(log_path, tmp_pa
 
 
 def test_truncated_log_partial_read_keeps_intact_chunks(results, scenario, tmp_path):
-    from sim.mcap_log import write_log
+    from eqcheck.sim.mcap_log import write_log
 
     p = write_log(results, scenario=scenario, log_dir=tmp_path, chunk_size=64 * 1024)
     data = p.read_bytes()
@@ -441,22 +441,22 @@ def test_stability_recomputed_from_log_agrees_with_simulator(log_path, results):
 
 
 def test_rotation_to_foxglove_quaternion():
-    from models.transforms import quat_to_mat
-    from sim.mcap_log import _quat_from_x, _quat_xyzw
+    from eqcheck.models.transforms import quat_to_mat
+    from eqcheck.sim.mcap_log.scene import quat_from_x, quat_xyzw
 
     rng = np.random.default_rng(3)
     qs = rng.normal(size=(200, 4))
     qs[:4] = [[0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [1e-9, 1, 1, 0]]  # half turns: w ~ 0
     qs /= np.linalg.norm(qs, axis=1, keepdims=True)
     R = np.array([quat_to_mat(q) for q in qs])
-    got = _quat_xyzw(R)
+    got = quat_xyzw(R)
     want = qs[:, [1, 2, 3, 0]]
-    one_by_one = np.array([_quat_xyzw(m[None])[0] for m in R])  # the plain-float path for few matrices
+    one_by_one = np.array([quat_xyzw(m[None])[0] for m in R])  # the plain-float path for few matrices
     assert np.abs(one_by_one - got).max() < 1e-15
     err = np.minimum(np.abs(got - want).max(axis=1), np.abs(got + want).max(axis=1))
     assert err.max() < 1e-9
     for v in ([1, 0, 0], [0, 2, 0], [-3, 0, 0], [1, -1, 2]):
-        x, y, z, w = _quat_from_x(v)
+        x, y, z, w = quat_from_x(v)
         rot = quat_to_mat([w, x, y, z])
         np.testing.assert_allclose(rot[:, 0], np.asarray(v) / np.linalg.norm(v), atol=1e-12)
 
@@ -468,12 +468,12 @@ def _write_both(messages, calls, **options):
 
     from mcap.writer import CompressionType, Writer
 
-    from sim.mcap_log import _mcap_writer_class
+    from eqcheck.sim.mcap_log.batch_writer import batch_writer_class
 
     out = []
     for batch in (False, True):
         buf = io.BytesIO()
-        w = (_mcap_writer_class() if batch else Writer)(buf, compression=CompressionType.ZSTD, enable_crcs=True,
+        w = (batch_writer_class() if batch else Writer)(buf, compression=CompressionType.ZSTD, enable_crcs=True,
                                                        enable_data_crcs=True, **options)
         w.start(profile="", library="test")
         sid = w.register_schema("s", "jsonschema", b"{}")

@@ -6,6 +6,7 @@ right. No test needs OpenGL: rendering is off, or forced to fail (an unknown MUJ
 
 from __future__ import annotations
 
+from pathlib import Path
 import difflib
 import importlib.util
 import math
@@ -15,22 +16,18 @@ import textwrap
 import numpy as np
 import pytest
 
-from analysis.wrench import Load
-from models.errors import InputError
-from models.scenario import load_scenario
-from sim.check import check_scenario
-from sim.cli import main
-from sim.cli_report import command_line
-from sim.render import LoadMark, PoseJob, render_poses, view_frame
-from sim.report import (
-    ROOT,
-    build_markdown,
-    comparable,
-    entries_for,
-    numbers,
-    tau_report_S,
-)
+from eqcheck.analysis.wrench import Load
+from eqcheck.models.errors import InputError
+from eqcheck.models.scenario import load_scenario
+from eqcheck.sim.check import check_scenario
+from eqcheck.cli.main import main
+from eqcheck.cli.report import command_line
+from eqcheck.report.render import LoadMark, PoseJob, render_poses, view_frame
+from eqcheck.analysis.report_s import tau_report_S
+from eqcheck.report.markdown import build_markdown
+from eqcheck.report.write import comparable, entries_for, numbers
 
+ROOT = Path(__file__).resolve().parent.parent  # the repository
 SCENARIOS = [ROOT / "models" / "scenarios" / "seed_report.toml", ROOT / "models" / "scenarios" / "seed_report_extras.toml"]
 DOC = ROOT / "docs" / "seed-report.md"
 DOC_COMMAND = ("docs", "seed-report.md")  # how docs/seed-report.md is generated: -o docs --name seed-report.md
@@ -135,7 +132,7 @@ def test_lecture_examples_match_the_lecture():
 
 # ---------------------------------------------------------------------------------- the report's S
 def _reconstruction_script():
-    spec = importlib.util.spec_from_file_location("reconstruct_seed", ROOT / "models" / "tools" / "reconstruct_seed.py")
+    spec = importlib.util.spec_from_file_location("reconstruct_seed", ROOT / "tools" / "reconstruct_seed.py")
     mod = importlib.util.module_from_spec(spec)
     sys.modules.setdefault("reconstruct_seed", mod)  # dataclasses look their module up
     spec.loader.exec_module(mod)
@@ -176,7 +173,7 @@ def test_report_S_loses_the_point_of_application(seed_entries):
     # a force at the centre of mass is shifted by nothing: both S agree with correct statics
     com = a.arm.bodies[a.loads[1].body].com
     ld = (Load(a.loads[1].body, com, (0.3, -0.2, 0)),)
-    from analysis.statics import tau_eq_jacobian
+    from eqcheck.analysis.statics import tau_eq_jacobian
 
     assert np.allclose(tau_report_S(a.arm, a.case.q, ld, gravity=True, length=1e-3),
                        tau_eq_jacobian(a.arm, np.asarray(a.case.q), ld, gravity=True), atol=1e-12)

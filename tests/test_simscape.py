@@ -20,11 +20,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from models.cad import read_cad
-from models.errors import InputError
-from models.mjcf import build_model, write_mjcf
-from models.simscape import ImportReport, read_simscape, write_import
-from models.simscape_m import parse_datafile
+from eqcheck.models.cad import read_cad
+from eqcheck.models.errors import InputError
+from eqcheck.models.mjcf import build_model, write_mjcf
+from eqcheck.models.simscape import ImportReport, read_simscape, write_import
+from eqcheck.models.simscape_m import parse_datafile
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / "tests" / "data" / "simscape"
@@ -334,8 +334,8 @@ def test_real_mjcf_loads_in_plain_mujoco(crust, tmp_path):
 
 @real
 def test_real_scenario_passes_eqcheck_run(crust):
-    check = pytest.importorskip("sim.check", reason="sim.check not available")
-    from models.scenario import load_scenario
+    check = pytest.importorskip("eqcheck.sim.check", reason="eqcheck.sim.check not available")
+    from eqcheck.models.scenario import load_scenario
 
     report, _ = crust
     results = check.check_scenario(load_scenario(report.scenario))

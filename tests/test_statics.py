@@ -10,10 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.kinematics import forward_kinematics, point_jacobian
-from analysis.singularity import analyse
-from analysis.statics import forward_statics, tau_eq_jacobian, tau_eq_recursive
-from analysis.wrench import (
+from eqcheck.analysis.kinematics import forward_kinematics, point_jacobian
+from eqcheck.analysis.singularity import analyse
+from eqcheck.analysis.statics import forward_statics, tau_eq_jacobian, tau_eq_recursive
+from eqcheck.analysis.wrench import (
     Load,
     LoadBatch,
     fm_to_mf,
@@ -23,8 +23,8 @@ from analysis.wrench import (
     shifting_matrix,
     twist_shifting_matrix,
 )
-from models.arm import ArmModel, Body, Joint, PartFrame
-from models.transforms import skew
+from eqcheck.models.arm import ArmModel, Body, Joint, PartFrame
+from eqcheck.models.transforms import skew
 
 I3 = ((1e-3, 0.0, 0.0), (0.0, 1e-3, 0.0), (0.0, 0.0, 1e-3))
 G = 9.81
@@ -466,8 +466,8 @@ def test_analysis_never_imports_mujoco():
 
     code = (
         "import sys\n"
-        "from analysis import kinematics, statics, singularity, wrench\n"
-        "from models.arm import ArmModel, Body, Joint\n"
+        "from eqcheck.analysis import kinematics, statics, singularity, wrench\n"
+        "from eqcheck.models.arm import ArmModel, Body, Joint\n"
         "arm = ArmModel('a', (Body('b', -1, (0, 0, 0), (1, 0, 0, 0), 1.0, (0.1, 0, 0), "
         "((1e-3, 0, 0), (0, 1e-3, 0), (0, 0, 1e-3)), (Joint('j', 'revolute', (0, 1, 0)),)),))\n"
         "statics.tau_eq_recursive(arm, [0.3]); statics.tau_eq_jacobian(arm, [0.3])\n"
@@ -475,5 +475,5 @@ def test_analysis_never_imports_mujoco():
         "assert 'mujoco' not in sys.modules, 'analysis imported mujoco'\n"
     )
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True)
+    out = subprocess.run([sys.executable, "-P", "-c", code], cwd=root, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr

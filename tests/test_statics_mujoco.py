@@ -22,10 +22,10 @@ from hypothesis import given, settings
 
 mujoco = pytest.importorskip("mujoco")
 
-from analysis.kinematics import forward_kinematics, point_jacobian  # noqa: E402
-from analysis.statics import tau_eq_jacobian, tau_eq_recursive  # noqa: E402
+from eqcheck.analysis.kinematics import forward_kinematics, point_jacobian  # noqa: E402
+from eqcheck.analysis.statics import tau_eq_jacobian, tau_eq_recursive  # noqa: E402
 from chains import cases, tau_scale  # noqa: E402
-from models.arm import REVOLUTE, ArmModel  # noqa: E402
+from eqcheck.models.arm import REVOLUTE, ArmModel  # noqa: E402
 
 
 def local_model(arm: ArmModel) -> mujoco.MjModel:
@@ -55,7 +55,7 @@ def local_model(arm: ArmModel) -> mujoco.MjModel:
 
 
 def project_model(arm: ArmModel) -> mujoco.MjModel:
-    from models.mjcf import build_model
+    from eqcheck.models.mjcf import build_model
 
     return build_model(arm)
 

@@ -17,12 +17,12 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import given, settings
 
-from analysis.kinematics import forward_kinematics
-from analysis.statics import tau_eq_jacobian, tau_eq_recursive
-from analysis.wrench import Load, LoadBatch
+from eqcheck.analysis.kinematics import forward_kinematics
+from eqcheck.analysis.statics import tau_eq_jacobian, tau_eq_recursive
+from eqcheck.analysis.wrench import Load, LoadBatch
 from chains import cases, random_loads, random_q, tau_scale
-from models.arm import REVOLUTE
-from models.transforms import rot_to_rotvec
+from eqcheck.models.arm import REVOLUTE
+from eqcheck.models.transforms import rot_to_rotvec
 
 SETTINGS = settings(max_examples=100, deadline=None)
 

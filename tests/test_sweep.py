@@ -14,14 +14,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from analysis.statics import tau_eq_jacobian, tau_eq_recursive
-from analysis.sweep import Payload, StaticKernel, make_spec, poses, sweep, tau_chunk
-from analysis.wrench import Load
+from eqcheck.analysis.statics import tau_eq_jacobian, tau_eq_recursive
+from eqcheck.analysis.sweep import Payload, StaticKernel, make_spec, poses, sweep, tau_chunk
+from eqcheck.analysis.wrench import Load
 from arms import rated_rr
 from chains import make_case, random_q
-from models.errors import InputError
-from models.mjcf import load_arm
-from sim.sweep import verify
+from eqcheck.models.errors import InputError
+from eqcheck.models.mjcf import load_arm
+from eqcheck.sim.sweep import verify
 
 REPO = Path(__file__).resolve().parent.parent
 SEED_ARM = REPO / "models" / "seed_arm_rr.toml"
@@ -219,7 +219,7 @@ def test_dask_two_workers_equal_local(seed_arm):
 # the CLI
 # --------------------------------------------------------------------------------------
 def cli(*args):
-    return subprocess.run([sys.executable, "-m", "sim.cli", "sweep", *map(str, args)], capture_output=True,
+    return subprocess.run([sys.executable, "-P", "-m", "eqcheck", "sweep", *map(str, args)], capture_output=True,
                           text=True, cwd=REPO)
 
 

@@ -1,7 +1,7 @@
 """`eqcheck sweep`: analytic tau_eq over the workspace, worst cases against the motor ratings,
 the headroom map (.npz + .png), the worst poses verified in MuJoCo.
 
-Picked up by `sim.cli` through ``register(subparsers)``.
+Picked up by `eqcheck.cli.main` through ``register(subparsers)``.
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ import re
 import sys
 from pathlib import Path
 
-from models import units
-from models.errors import InputError
+from eqcheck.models import units
+from eqcheck.models.errors import InputError
 
 EXIT_OK, EXIT_FAIL = 0, 1
 DEFAULT_SAMPLES = 10_000
@@ -190,10 +190,11 @@ def _client(address: str | None):
 
 
 def cmd_sweep(args) -> int:
-    from analysis.sweep import Payload, make_spec, sweep
-    from analysis.wrench import resolve_load
-    from models.mjcf import load_arm
-    from sim.sweep import plot_map, save_npz, verify
+    from eqcheck.analysis.sweep import Payload, make_spec, sweep
+    from eqcheck.analysis.wrench import resolve_load
+    from eqcheck.models.mjcf import load_arm
+    from eqcheck.report.plots import plot_map
+    from eqcheck.sim.sweep import save_npz, verify
 
     for name, val in (("--samples", args.samples), ("--chunk", args.chunk), ("--threads", args.threads)):
         if val is not None and val < 1:

@@ -1,6 +1,6 @@
 """`eqcheck report`: a self-contained Markdown report (tables, drift plots, pictures) of a check run.
 
-Registered by `sim.cli` (it imports this module and calls `register`).
+Registered by `eqcheck.cli.main` (it imports this module and calls `register`).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def register(subparsers) -> None:
 
 
 def _size(text: str) -> tuple[int, int]:
-    from sim.cli import UsageError
+    from eqcheck.cli.main import UsageError
 
     try:
         w, h = (int(x) for x in text.lower().split("x"))
@@ -48,7 +48,7 @@ def _size(text: str) -> tuple[int, int]:
 
 def command_line(scenarios, out_dir, name: str, extra=()) -> str:
     """The command as it appears in a report (paths relative to the project root)."""
-    from sim.report import display_path
+    from eqcheck.report.format import display_path
 
     parts = ["eqcheck", "report", *[display_path(p) for p in scenarios], "-o", display_path(out_dir)]
     if name != "report.md":
@@ -58,9 +58,9 @@ def command_line(scenarios, out_dir, name: str, extra=()) -> str:
 
 
 def cmd_report(args) -> int:
-    from sim.check import check_scenario
-    from sim.cli import EXIT_FAIL, EXIT_OK, UsageError, _load, _scenarios
-    from sim.report import entries_for, write_report
+    from eqcheck.sim.check import check_scenario
+    from eqcheck.cli.main import EXIT_FAIL, EXIT_OK, UsageError, _load, _scenarios
+    from eqcheck.report.write import entries_for, write_report
 
     if "/" in args.name or not args.name:
         raise UsageError(f"--name: a file name, not a path, got {args.name!r}")

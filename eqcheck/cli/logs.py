@@ -1,6 +1,6 @@
 """``eqcheck inspect`` and ``eqcheck plot``: read the MCAP drift logs that ``eqcheck run`` writes.
 
-Registered by `sim.cli` (a module with ``register(subparsers)``). Both read the
+Registered by `eqcheck.cli.main` (a module with ``register(subparsers)``). Both read the
 log through `analysis.drift_log` (no MuJoCo needed); a corrupt or truncated
 file is bad input: one line on stderr, exit status 2.
 """
@@ -12,7 +12,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-from models.errors import InputError
+from eqcheck.models.errors import InputError
 
 EXIT_OK, EXIT_INPUT = 0, 2
 
@@ -33,7 +33,7 @@ def _units(types, revolute: str, prismatic: str) -> str:
 
 
 def _load(args):
-    from analysis.drift_log import load_log
+    from eqcheck.analysis.drift_log import load_log
 
     path = Path(args.log)
     if not path.is_file():
@@ -128,7 +128,7 @@ def format_inspect(log, summary: dict) -> str:
 
 
 def cmd_inspect(args) -> int:
-    from analysis.drift_log import summarize, summarize_case, jsonable
+    from eqcheck.analysis.drift_log import summarize, summarize_case, jsonable
 
     log = _load(args)
     cases = _select(log, args.case)
@@ -158,7 +158,7 @@ def _size(text: str | None):
 
 
 def cmd_plot(args) -> int:
-    from analysis.plot import plot_drift
+    from eqcheck.report.plots import plot_drift
 
     size = _size(args.size)
     if not 10 <= args.dpi <= 1200:

@@ -12,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from models.errors import InputError
+from eqcheck.models.errors import InputError
 
 EXIT_OK, EXIT_FAIL, EXIT_INPUT = 0, 1, 2
 
@@ -26,7 +26,7 @@ class UsageError(InputError):
 
 
 def cmd_build(args) -> int:
-    from models.mjcf import load_arm, write_mjcf
+    from eqcheck.models.mjcf import load_arm, write_mjcf
 
     arm = load_arm(args.model)
     out = write_mjcf(arm, args.output, timestep=args.timestep)
@@ -41,7 +41,7 @@ def cmd_build(args) -> int:
 def _scenarios(paths: list[str]) -> list[Path]:
     if paths:
         return [Path(p) for p in paths]
-    from sim.check import default_scenarios
+    from eqcheck.sim.check import default_scenarios
 
     found = default_scenarios()
     if not found:
@@ -50,7 +50,7 @@ def _scenarios(paths: list[str]) -> list[Path]:
 
 
 def _load(paths, overrides=None):
-    from models.scenario import load_scenario
+    from eqcheck.models.scenario import load_scenario
 
     return [load_scenario(p, overrides=overrides) for p in _scenarios(paths)]
 
@@ -73,8 +73,8 @@ def _progress(total: int, desc: str):
 
 
 def cmd_run(args) -> int:
-    from sim.check import check_scenario
-    from sim.report_text import case_table
+    from eqcheck.sim.check import check_scenario
+    from eqcheck.report.tables import case_table
 
     overrides = {"duration": args.duration, "timestep": args.timestep, "tolerance": args.tolerance}
     scenarios = _load(args.scenario, overrides)
@@ -84,7 +84,7 @@ def cmd_run(args) -> int:
     for sc in scenarios:
         results = check_scenario(sc, progress=_progress(len(sc.cases), sc.path.name))
         if not args.no_log:
-            from sim.mcap_log import write_log
+            from eqcheck.sim.mcap_log import write_log
 
             path = write_log(results, scenario=sc, log_dir=Path(args.log_dir), decimate=args.log_every)
             results = [r.with_log(str(path)) for r in results]
@@ -99,8 +99,8 @@ def cmd_run(args) -> int:
 
 
 def cmd_torques(args) -> int:
-    from sim.check import analytic_only
-    from sim.report_text import torque_table
+    from eqcheck.sim.check import analytic_only
+    from eqcheck.report.tables import torque_table
 
     scenarios = _load(args.scenario)
     out = {"cases": []}
@@ -117,7 +117,7 @@ def cmd_torques(args) -> int:
 
 
 def _torques_json(r) -> dict:
-    from sim.report_text import singularity_flags
+    from eqcheck.report.tables import singularity_flags
 
     d = r.to_json(simulation=False)
     d["singularities"] = singularity_flags(r)
@@ -135,6 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="eqcheck",
         description="Verify static equilibrium of robot arms: analytic tau_eq (two methods), proven in MuJoCo.",
     )
+    from eqcheck import __version__
+
+    p.add_argument("--version", action="version", version=f"eqcheck {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     b = sub.add_parser("build", help="write the MJCF of a CAD parameter file (or re-export an MJCF)",
@@ -175,9 +178,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _extra_commands():
     """Subcommands that live in their own modules (inspect and plot, import-simscape, report, sweep)."""
-    from sim import cli_logs, cli_report, cli_simscape, cli_sweep
+    from eqcheck.cli import logs, report, simscape, sweep
 
-    return [cli_logs.register, cli_simscape.register, cli_report.register, cli_sweep.register]
+    return [logs.register, simscape.register, report.register, sweep.register]
 
 
 def _check_numbers(args) -> None:

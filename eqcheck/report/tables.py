@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from analysis.singularity import analyse
-from models.arm import PRISMATIC
-from models.scenario import Scenario
+from eqcheck.analysis.singularity import analyse
+from eqcheck.models.arm import PRISMATIC
+from eqcheck.models.scenario import Scenario
 
 
 def _fmt(x: float, digits: int = 6) -> str:

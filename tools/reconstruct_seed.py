@@ -374,7 +374,7 @@ def inversions(p: Params, rr: Arm, pr_arm: Arm) -> None:
     print(f"ex1-p4: tau2 = -M = -1200 (moment on link 2); tau1 = {k4:.6f} a3 - 1200 = -291 "
           f"-> a3 = {909 / k4:.1f} mm (range {908.5 / k4:.1f} .. {909.5 / k4:.1f})")
     r2 = math.sqrt(0.5)
-    print(f"ex2-p3: F1 parallel to link 2 (45 deg) -> P1 on link 2's axis (w1 = 0), any u1; tau1 = -Fx = 0.8")
+    print("ex2-p3: F1 parallel to link 2 (45 deg) -> P1 on link 2's axis (w1 = 0), any u1; tau1 = -Fx = 0.8")
     print(f"ex2-p4: tau2 = -500 - {0.6 * r2:.5f} u2 = -775 -> u2 = {275 / (0.6 * r2):.1f} mm "
           f"(range {274.5 / (0.6 * r2):.1f} .. {275.5 / (0.6 * r2):.1f})")
     # the mixed rows: what force part they imply after removing the gravity part
@@ -411,7 +411,7 @@ def parameters(p: Params) -> None:
     print(f"m1 = {M1G_REPORT} mN / {GRAVITY} = {p.m1:.4f} g ; m2 = {M2G_REPORT} mN / {GRAVITY} = {p.m2:.4f} g")
     print(f"ex1-p1: m2 g c2x = {A_REPORT / 1000:.3f} N*mm -> c2x = {p.c2x:.4f} mm")
     print(f"ex1-p2: m1 g c1x + m2 g L1 = {B_REPORT / 1000:.3f} N*mm, L1 = {L1:.0f} -> c1x = {p.c1x:.4f} mm")
-    print(f"        tau2 = 0 in ex1-p2 and tau1 = tau2 in ex1-p1 -> c2y = 0, m1 c1y + m2 J2y = 0 (taken 0, 0)")
+    print("        tau2 = 0 in ex1-p2 and tau1 = tau2 in ex1-p1 -> c2y = 0, m1 c1y + m2 J2y = 0 (taken 0, 0)")
     print(f"split (motors identical, on their joint axes; link 1 uniform bar 0..{LINK1_LEN:.0f} mm):")
     print(f"  motor = {p.m_motor:.4f} g ; link1 = {p.m_link1:.4f} g (com 500) ; "
           f"link2 = {p.m_link2:.4f} g (com {p.x_link2:.4f}, uniform bar 0..{2 * p.x_link2:.2f} mm)")
@@ -423,7 +423,7 @@ def parameters(p: Params) -> None:
 def check_files(p: Params, rr: Arm, pr_arm: Arm) -> int:
     import tomllib
 
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[1]
     bad = 0
     print("\n== Shipped files ==")
     for fname in ("seed_arm_rr.toml", "seed_arm_pr.toml"):
@@ -443,9 +443,9 @@ def check_files(p: Params, rr: Arm, pr_arm: Arm) -> int:
             print(f"{fname:18s} {k:4s} file {got[k]:14.3f}  report {want[k]:14.3f}  {'ok' if ok else 'MISMATCH'}")
     try:
         sys.path.insert(0, str(root))
-        from analysis.statics import tau_eq_jacobian, tau_eq_recursive
-        from analysis.wrench import resolve_load
-        from models.scenario import load_scenario
+        from eqcheck.analysis.statics import tau_eq_jacobian, tau_eq_recursive
+        from eqcheck.analysis.wrench import resolve_load
+        from eqcheck.models.scenario import load_scenario
     except Exception as e:  # the loader may not exist yet
         print(f"project loader/statics not importable ({e.__class__.__name__}: {e}); skipped")
         return bad

@@ -6,8 +6,8 @@ import sys
 
 
 def cmd_import(args) -> int:
-    from models.simscape import write_import
-    from sim.cli import UsageError
+    from eqcheck.models.simscape import write_import
+    from eqcheck.cli.main import UsageError
 
     gravity = None
     if args.gravity is not None:

@@ -1,7 +1,7 @@
 """Pictures of a holding pose: MuJoCo's offscreen renderer, load arrows, centres of mass.
 
 The parent process (the report) never touches OpenGL: `render_poses` writes one
-JSON job file and runs ``python -m sim.render JOB`` in a subprocess with
+JSON job file and runs ``python -m eqcheck.report.render JOB`` in a subprocess with
 ``MUJOCO_GL`` set *before* MuJoCo is imported there (MuJoCo picks its GL
 backend at import). It tries EGL first, then OSMesa (both Mesa software
 renderers on a machine without a GPU); a backend that cannot make a context,
@@ -43,7 +43,6 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 BACKENDS = ("egl", "osmesa")
-ROOT = Path(__file__).resolve().parent.parent
 
 
 # ======================================================================================
@@ -135,10 +134,10 @@ def _run_child(job_file: Path, backend: str, timeout: float):
     env["MUJOCO_GL"] = backend
     if backend in ("egl", "osmesa"):
         env["PYOPENGL_PLATFORM"] = backend
-    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     env.setdefault("MPLBACKEND", "Agg")
     try:
-        p = subprocess.run([sys.executable, "-m", "sim.render", str(job_file)], env=env, cwd=str(ROOT),
+        p = subprocess.run([sys.executable, "-P", "-m", "eqcheck.report.render", str(job_file)], env=env,
+                           cwd=str(job_file.parent),
                            capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
         return None, f"timed out after {timeout:g} s"
@@ -255,7 +254,7 @@ def _gl_renderer_name() -> str:
 def _load(path: str, width: int, height: int):
     import mujoco
 
-    from models.mjcf import compile_for, load_arm
+    from eqcheck.models.mjcf import compile_for, load_arm
 
     arm = load_arm(path)
     model = compile_for(path, arm)
@@ -671,6 +670,6 @@ def _shrink_png(path: Path, colors: int = 96) -> None:
 
 if __name__ == "__main__":
     if len(sys.argv) != 2:
-        print("usage: python -m sim.render JOBFILE.json (internal: used by sim.report)", file=sys.stderr)
+        print("usage: python -m eqcheck.report.render JOBFILE.json (internal: used by eqcheck.report.document)", file=sys.stderr)
         raise SystemExit(2)
     raise SystemExit(_child_main(sys.argv[1]))

@@ -1,0 +1,1 @@
+"""The documents: terminal tables, Markdown reports, drift and headroom plots, rendered poses."""

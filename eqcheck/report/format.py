@@ -1,0 +1,172 @@
+"""Numbers, vectors, units and paths as text, for tables and documents (one formatter for every output)."""
+
+from __future__ import annotations
+
+import math
+import re
+import string
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from eqcheck.models.arm import PRISMATIC
+from eqcheck.models.errors import InputError
+
+if TYPE_CHECKING:
+    from .notes import Notes
+
+ROUNDOFF_REL = 1e-12  # relative differences below this are shown as "< 1e-12"
+DRIFT_FLOOR_SHARE = 1e-3  # drifts below this share of the tolerance are shown as a bound
+
+
+# ======================================================================================
+# small helpers
+# ======================================================================================
+def display_path(p, root=None) -> str:
+    """A path for a document: relative to ``root`` (default: the current directory) when inside it, else its name."""
+    p = Path(p).resolve()
+    try:
+        return p.relative_to(Path(root or Path.cwd()).resolve()).as_posix()
+    except ValueError:
+        return p.name
+
+
+def slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("_") or "case"
+
+
+def load_names(case_notes, loads) -> list[str]:
+    """Display names of a case's loads: the notes' names where given, else F1, F2 ... / M1, M2 ..."""
+    names, nf, nm = [], 0, 0
+    for k, ld in enumerate(loads):
+        if case_notes and k < len(case_notes.loads):
+            names.append(case_notes.loads[k])
+        elif any(ld.force):
+            nf += 1
+            names.append(f"F{nf}")
+        else:
+            nm += 1
+            names.append(f"M{nm}")
+    return names
+
+
+def is_prismatic(arm) -> list[bool]:
+    return [j.kind == PRISMATIC for j in arm.joints]
+
+
+def clean_zero(s: str) -> str:
+    """'-0.000' -> '0.000' (a sign on a printed zero says nothing)."""
+    if s.startswith("-") and not any(ch in "123456789" for ch in s.split("e")[0]):
+        return s[1:]
+    return s
+
+
+class _Formatter(string.Formatter):
+    """str.format for note templates: None prints as '-', NaN as 'n/a', no '-0.000'."""
+
+    def format_field(self, value, format_spec):
+        if value is None:
+            return "\u2013"
+        if isinstance(value, float) and not math.isfinite(value):
+            return "n/a" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+        out = super().format_field(value, format_spec)
+        return clean_zero(out) if isinstance(value, (float, int)) else out
+
+
+FORMATTER = _Formatter()
+
+
+# ======================================================================================
+# formatting
+# ======================================================================================
+def ft(x, d: int) -> str:
+    """A torque (or a torque difference) with ``d`` decimals; '-' for None."""
+    if x is None:
+        return "\u2013"
+    return clean_zero(f"{x:.{d}f}")
+
+
+def fvec(vals, d: int, units=None, sep=", ") -> str:
+    if vals is None:
+        return "\u2013"
+    out = []
+    for k, x in enumerate(vals):
+        s = ft(x, d)
+        if units is not None and x is not None:
+            s += f" {units[k]}"
+        out.append(s)
+    return sep.join(out)
+
+
+def fg(x, digits: int = 3) -> str:
+    if x is None:
+        return "\u2013"
+    if not math.isfinite(x):
+        return "inf" if x > 0 else "n/a"
+    return clean_zero(f"{x:.{digits}g}")
+
+
+def fdrift(x, tol: float) -> str:
+    """A drift in rad|m; round-off-level values as a bound (machine independent)."""
+    if x is None:
+        return "\u2013"
+    if not math.isfinite(x):
+        return "diverged"
+    floor = DRIFT_FLOOR_SHARE * tol
+    if x < floor:
+        return f"< {fg(floor, 1)}"
+    return fg(x, 3)
+
+
+def frel(x) -> str:
+    return f"< {ROUNDOFF_REL:.0e}" if x < ROUNDOFF_REL else fg(x, 2)
+
+
+def fdiff(x) -> str:
+    """A difference: 4 significant digits (a rounding error must stay visible), exact 0 as 0."""
+    if x is None:
+        return "\u2013"
+    return "0" if x == 0 else clean_zero(f"{x:.4g}")
+
+
+def fpct(x) -> str:
+    if x is None:
+        return "\u2013"
+    if x == 0:
+        return "0 %"
+    if abs(x) < 5e-4:
+        return "< 0.05 %"
+    return f"{100 * x:+.1f} %"
+
+
+def fq(x) -> str:
+    return clean_zero(f"{x:.6g}")
+
+
+def fill(template: str, *, c=None, C=None, M=None, notes: Notes | None = None, where: str = "") -> str:
+    """Fill a note template; a bad field is an InputError naming the notes file and field."""
+    if not template:
+        return ""
+    try:
+        return reflow(FORMATTER.format(template, c=c, C=C, M=M))
+    except (KeyError, IndexError, AttributeError, ValueError, TypeError) as e:
+        raise InputError(notes.path if notes else "", where, f"template: {type(e).__name__}: {e}") from None
+
+
+def reflow(text: str) -> str:
+    """Join the hard-wrapped lines of each paragraph and list item (tables and code stay as they are)."""
+    blocks = re.split(r"\n\s*\n", text.strip())
+    out = []
+    for b in blocks:
+        lines = b.splitlines()
+        if not lines or lines[0].lstrip().startswith(("|", "```", "<")):
+            out.append(b)
+            continue
+        items: list[str] = []
+        for ln in lines:
+            s = ln.strip()
+            if re.match(r"^([*-]|\d+\.)\s", s) or not items:
+                items.append(s)
+            else:
+                items[-1] += " " + s
+        out.append("\n".join(items))
+    return "\n\n".join(out)
