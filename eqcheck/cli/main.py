@@ -2,19 +2,23 @@
 
 Exit status: 0 when every analytic case passes (or the command succeeded),
 1 when a check fails, 2 on bad input (one line on stderr naming file, field and
-value; no traceback).
+value; no traceback), 141 when the reader of stdout went away (``eqcheck ... | head``:
+the output was cut short, so no verdict was delivered; 141 = 128 + SIGPIPE is what a
+shell reports for any Unix tool stopped that way, e.g. ``yes | head -1``), 130 on Ctrl-C.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
 from eqcheck.models.errors import InputError
 
 EXIT_OK, EXIT_FAIL, EXIT_INPUT = 0, 1, 2
+EXIT_PIPE = 141  # 128 + SIGPIPE: stdout's reader closed the pipe
 
 
 class UsageError(InputError):
@@ -198,12 +202,33 @@ def _check_numbers(args) -> None:
             raise UsageError(f"--log-every: must be at least 1, got {args.log_every}")
 
 
+def _closed_pipe() -> int:
+    """stdout's reader is gone: send whatever is still buffered to /dev/null, exit quietly with EXIT_PIPE.
+
+    Without the redirection Python would try to flush stdout again at exit and print
+    "Exception ignored ... BrokenPipeError" (Python's own advice for this case).
+    """
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # stdout without a file descriptor (captured in tests)
+        pass
+    return EXIT_PIPE
+
+
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)  # --help and --version print here
+    except BrokenPipeError:
+        return _closed_pipe()
     try:
         _check_numbers(args)
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()  # a closed pipe shows up here rather than at interpreter exit
+        return status
+    except BrokenPipeError:
+        return _closed_pipe()
     except InputError as e:
         print(f"eqcheck {args.command}: error: {e}", file=sys.stderr)
         return EXIT_INPUT
