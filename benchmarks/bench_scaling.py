@@ -114,8 +114,9 @@ def simulation(repeat: int, counts) -> None:
         ctrls = np.array([controls_for(cm, t)[0] for t in tau])
         xfrc = np.zeros((n, cm.model.nbody, 6))
         models = [cm.model] * n
-        simulate_batch(models[:2], q[:2], ctrls[:2], xfrc[:2], 10, nthread=nthread)
-        t_sim = best_of(lambda: simulate_batch(models, q, ctrls, xfrc, nstep, nthread=nthread),
+        qpos = cm.names.qpos(q)
+        simulate_batch(models[:2], qpos[:2], ctrls[:2], xfrc[:2], 10, nthread=nthread)
+        t_sim = best_of(lambda: simulate_batch(models, qpos, ctrls, xfrc, nstep, nthread=nthread),
                         1 if n * nstep > 1e6 else repeat)
         full = ""
         if n <= 100:

@@ -65,17 +65,17 @@ def hand_loop(sc, cm) -> int:
         loads = resolve_loads(arm, case)
         tau = tau_eq_jacobian(arm, q0, loads)
         mujoco.mj_resetData(model, data)
-        data.qpos[:] = q0
+        data.qpos[:] = cm.names.qpos(q0)
         mujoco.mj_kinematics(model, data)
-        xfrc = xfrc_applied(model, data, loads)
+        xfrc = xfrc_applied(model, data, loads, body_id=cm.names.body_id)
         ctrl, _ = controls_for(cm, tau)
         data.ctrl[:] = ctrl
         data.xfrc_applied[:] = xfrc
         nstep = int(round(case.duration / case.timestep))
-        qs = np.empty((nstep, model.nq))
+        qs = np.empty((nstep, arm.nq))
         for k in range(nstep):
             mujoco.mj_step(model, data)
-            qs[k] = data.qpos
+            qs[k] = cm.names.joint_q(data.qpos)
         held += bool(np.max(np.abs(qs - q0)) <= case.tolerance)
     return held
 

@@ -246,10 +246,13 @@ def read_cad(path: str | Path) -> ArmModel:
     children: dict[str, list[Connection]] = {}
     for c in conns:
         children.setdefault(c.parent, []).append(c)
-    order = [ground]
-    for name in order:
-        for c in children.get(name, []):
-            order.append(c.child)
+    # depth-first (pre-order, children in file order): the order in which MuJoCo compiles the built model, so
+    # the model joint order is MuJoCo's qpos order (the check maps by name anyway, so nothing depends on it)
+    order, stack = [], [ground]
+    while stack:
+        name = stack.pop()
+        order.append(name)
+        stack.extend(reversed([c.child for c in children.get(name, [])]))
     unreached = [n for n in parts if n not in order]
     for start in unreached:
         seen, p = [], start

@@ -281,20 +281,59 @@ def arm_from_mjmodel(model: mujoco.MjModel, *, source: str = "") -> ArmModel:
     )
 
 
-def load_mjcf(path: str | Path) -> mujoco.MjModel:
-    """Compile an MJCF file; a missing or malformed file is an InputError."""
+def name_unnamed(spec: mujoco.MjSpec) -> mujoco.MjSpec:
+    """Give every unnamed body, joint, site and actuator of ``spec`` a name, in place; returns ``spec``.
+
+    The name is the one `arm_from_mjmodel` uses for an unnamed element (``body3``:
+    the compiled id, which is the element's index in ``spec.bodies``), made unique,
+    so that the arm description and the simulated model can be matched by name.
+    """
+    for items, prefix in ((spec.bodies, "body"), (spec.joints, "joint"), (spec.sites, "site"),
+                          (spec.actuators, "actuator")):
+        items = list(items)
+        taken = {el.name for el in items if el.name}
+        for i, el in enumerate(items):
+            if not el.name and not (prefix == "body" and i == 0):
+                name = f"{prefix}{i}"
+                while name in taken:
+                    name += "_"
+                el.name = name
+                taken.add(name)
+    return spec
+
+
+def read_mjcf_spec(path: str | Path) -> mujoco.MjSpec:
+    """Parse an MJCF file into an `mujoco.MjSpec` (unnamed elements named, `name_unnamed`).
+
+    Both the arm description (`arm_from_mjcf`) and the simulated model of the check
+    (`eqcheck.sim.model.prepare`) start from this spec. A missing or malformed
+    file is an InputError.
+    """
     p = Path(path)
     if not p.is_file():
         raise InputError(str(p), "", "file not found")
     try:
-        return mujoco.MjModel.from_xml_path(str(p))
-    except ValueError as e:
-        msg = " ".join(str(e).split())
-        raise InputError(str(p), "", f"MuJoCo cannot load this MJCF: {msg}") from None
+        spec = mujoco.MjSpec.from_file(str(p))
+    except Exception as e:  # MuJoCo raises ValueError/RuntimeError with its own message
+        raise InputError(str(p), "", f"MuJoCo cannot load this MJCF: {' '.join(str(e).split())}") from None
+    return name_unnamed(spec)
+
+
+def compile_spec(spec: mujoco.MjSpec, path: str | Path) -> mujoco.MjModel:
+    """``spec.compile()``; MuJoCo's error becomes an InputError naming ``path``."""
+    try:
+        return spec.compile()
+    except Exception as e:
+        raise InputError(str(path), "", f"MuJoCo cannot compile this MJCF: {' '.join(str(e).split())}") from None
+
+
+def load_mjcf(path: str | Path) -> mujoco.MjModel:
+    """Compile an MJCF file (`read_mjcf_spec`); a missing or malformed file is an InputError."""
+    return compile_spec(read_mjcf_spec(path), path)
 
 
 def arm_from_mjcf(path: str | Path) -> ArmModel:
-    """Read an MJCF file (any serial-chain robot) into an `ArmModel`."""
+    """Read an MJCF file (any tree of hinge and slide joints) into an `ArmModel`."""
     return arm_from_mjmodel(load_mjcf(path), source=str(path))
 
 

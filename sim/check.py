@@ -82,6 +82,7 @@ class CaseResult:
     notes: tuple[str, ...] = ()
     log: str | None = None
     reactions: np.ndarray | None = None  # (nq x 6): [force N; moment N m about the joint anchor], world axes
+    mujoco_bodies: tuple[int, ...] = ()  # MuJoCo body id of each arm body (by name; MuJoCo's order may differ)
 
     @property
     def passed(self) -> bool:
@@ -240,17 +241,20 @@ def prepare_cases(cases, arm: ArmModel, cm: CheckModel) -> list[_Prepared]:
         tau_rec = np.asarray(rec.tau, float).reshape(n, arm.nq)
         model = _model_for(cm, gravity)
         data = mujoco.MjData(model)
+        names, body_id = cm.names, cm.names.body_id  # arm <-> MuJoCo by name: orders may differ
         mj = []
         for k, q in zip(ks, Q):
             loads = loads_all[k]
             mujoco.mj_resetData(model, data)
-            data.qpos[:] = q
+            data.qpos[:] = names.qpos(q)
             mujoco.mj_inverse(model, data)
-            tau_mj = data.qfrc_inverse.copy() - generalized_load(model, data, loads)
+            tau_mj = names.joint_v(data.qfrc_inverse - generalized_load(model, data, loads, body_id=body_id))
             M = np.zeros((model.nv, model.nv))
             mujoco.mj_fullM(model, data, M)
-            xfrc = xfrc_applied(model, data, loads)
-            load_xfrc = np.array([xfrc_applied(model, data, (ld,))[ld.body + 1] for ld in loads]).reshape(nl, 6)
+            M = names.joint_matrix(M)
+            xfrc = xfrc_applied(model, data, loads, body_id=body_id)
+            load_xfrc = np.array([xfrc_applied(model, data, (ld,), body_id=body_id)[body_id[ld.body]]
+                                  for ld in loads]).reshape(nl, 6)
             mj.append((tau_mj, M, xfrc, load_xfrc))
         load_xfrc_all = np.array([m[3] for m in mj]).reshape(n, nl, 6)
         coms = np.array([arm.bodies[b].com for b in bodies], float).reshape(nl, 3)
@@ -322,7 +326,7 @@ def controls_for(cm: CheckModel, tau: np.ndarray) -> tuple[np.ndarray, list[str]
     """ctrl (nu,) that makes the actuators apply joint efforts ``tau``, and saturation messages."""
     ctrl = np.zeros(cm.model.nu)
     saturated = []
-    names = [mujoco.mj_id2name(cm.model, mujoco.mjtObj.mjOBJ_JOINT, i) or f"joint{i}" for i in range(cm.model.njnt)]
+    names = cm.names.joint_names
     for j, (a, s) in enumerate(zip(cm.drive, cm.scale)):
         ctrl[a] = tau[j] / s
         lim = cm.ctrl_limit[j]
@@ -335,10 +339,13 @@ def controls_for(cm: CheckModel, tau: np.ndarray) -> tuple[np.ndarray, list[str]
     return ctrl, saturated
 
 
-def simulate_steps(model: mujoco.MjModel, q0, ctrl, xfrc, nstep: int) -> np.ndarray:
-    """The plain loop: mj_step ``nstep`` times from rest at q0. Returns states (nstep x nstate), FULLPHYSICS."""
+def simulate_steps(model: mujoco.MjModel, qpos0, ctrl, xfrc, nstep: int) -> np.ndarray:
+    """The plain loop: mj_step ``nstep`` times from rest at ``qpos0`` (model.nq,), MuJoCo's qpos (`NameMap.qpos`).
+
+    Returns states (nstep x nstate), FULLPHYSICS.
+    """
     data = mujoco.MjData(model)
-    data.qpos[:] = q0
+    data.qpos[:] = qpos0
     data.ctrl[:] = ctrl
     data.xfrc_applied[:] = xfrc
     out = np.zeros((nstep, mujoco.mj_stateSize(model, STATE_SPEC)))
@@ -351,7 +358,7 @@ def simulate_steps(model: mujoco.MjModel, q0, ctrl, xfrc, nstep: int) -> np.ndar
 def simulate_batch(models, q0s, ctrls, xfrcs, nstep: int, *, nthread: int | None = None) -> np.ndarray:
     """Many runs through `mujoco.rollout` on every core. Returns states (nbatch x nstep x nstate).
 
-    ``models``: one MjModel per run (same size signature); q0s (nbatch x nq),
+    ``models``: one MjModel per run (same size signature); q0s (nbatch x model.nq) MuJoCo qpos,
     ctrls (nbatch x nu), xfrcs (nbatch x nbody x 6). The control vector carries
     ``xfrc_applied`` too (``mjSTATE_XFRC_APPLIED``), or rollout would drop it.
     """
@@ -375,15 +382,15 @@ def simulate_batch(models, q0s, ctrls, xfrcs, nstep: int, *, nthread: int | None
     return state
 
 
-def _unpack(model: mujoco.MjModel, q0: np.ndarray, states: np.ndarray, timestep: float):
-    """time (nt,), q (nt x nq), qdot (nt x nv) with the initial state prepended."""
+def _unpack(model: mujoco.MjModel, names, q0: np.ndarray, states: np.ndarray, timestep: float):
+    """time (nt,), q (nt x nq), qdot (nt x nq) in arm joint order (by name), the initial state prepended."""
     t_off = mujoco.mj_stateSize(model, int(mujoco.mjtState.mjSTATE_TIME))
     q_off = mujoco.mj_stateSize(model, int(mujoco.mjtState.mjSTATE_TIME) | int(mujoco.mjtState.mjSTATE_QPOS))
     nq, nv = model.nq, model.nv
     nstep = states.shape[0]
     time = np.arange(nstep + 1) * timestep
-    q = np.vstack([q0[None, :], states[:, t_off:t_off + nq]])
-    qdot = np.vstack([np.zeros((1, nv)), states[:, q_off:q_off + nv]])
+    q = np.vstack([q0[None, :], names.joint_q(states[:, t_off:t_off + nq])])
+    qdot = np.vstack([np.zeros((1, len(q0))), names.joint_v(states[:, q_off:q_off + nv])])
     return time, q, qdot
 
 
@@ -409,7 +416,7 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
     states: dict[int, np.ndarray] = {}
     for (_, nstep, _), ks in groups.items():
         models = [items[jobs[k][0]].model for k in ks]
-        q0s = [np.asarray(items[jobs[k][0]].case.q) for k in ks]
+        q0s = [items[jobs[k][0]].cm.names.qpos(items[jobs[k][0]].case.q) for k in ks]
         xf = [items[jobs[k][0]].xfrc for k in ks]
         cs = [ctrls[k] for k in ks]
         if use_rollout:
@@ -425,7 +432,7 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
     for k, (i, label, tau) in enumerate(jobs):
         it = items[i]
         q0 = np.asarray(it.case.q)
-        time, q, qdot = _unpack(it.model, q0, states[k], it.case.timestep)
+        time, q, qdot = _unpack(it.model, it.cm.names, q0, states[k], it.case.timestep)
         drift = q - q0[None, :]
         effort = np.tile(joint_effort(it.cm, ctrls[k]), (len(time), 1))
         if i not in horizons:
@@ -484,6 +491,7 @@ def _result(it: _Prepared, stability: Stability, analytic: Run | None, claimed: 
         mujoco_difference=mujoco_difference(it), tau_scale=tuple(map(float, it.tau_scale)), M=it.M, K=it.K,
         K_simulated=it.K_sim, load_xfrc=it.load_xfrc, integrator=_integrator_name(it.model),
         stability=stability, analytic=analytic, claimed=claimed, notes=tuple(notes), reactions=it.reactions,
+        mujoco_bodies=tuple(int(b) for b in it.cm.names.body_id),
     )
 
 

@@ -16,9 +16,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from eqcheck.models.arm import ArmModel
-from eqcheck.models.errors import InputError
-from eqcheck.models.mjcf import build_spec
+from eqcheck.models.arm import PRISMATIC, REVOLUTE, ArmModel
+from eqcheck.models.mjcf import build_spec, read_mjcf_spec
 
 DISABLED = (
     mujoco.mjtDisableBit.mjDSBL_CONTACT,
@@ -31,14 +30,112 @@ DISABLED = (
 )
 
 
+def _readonly(a) -> np.ndarray:
+    a = np.array(a)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class NameMap:
+    """Where the arm's joints and bodies are in a compiled MuJoCo model, found by NAME.
+
+    Arm order is the `ArmModel`'s (``arm.joints``, ``arm.bodies``); MuJoCo compiles
+    its bodies depth-first, so the two orders may differ and nothing may be taken
+    by position. Arrays (int, read-only): ``joint_id`` (nq,) MuJoCo joint id of arm
+    joint j; ``qpos_adr`` (nq,) its qpos address; ``dof_adr`` (nq,) its dof (qvel)
+    address; ``body_id`` (nbody,) MuJoCo body id of arm body i. ``qpos0`` (model.nq,)
+    is MuJoCo's reference configuration (every qpos the arm does not set).
+    """
+
+    joint_names: tuple[str, ...]
+    body_names: tuple[str, ...]
+    joint_id: np.ndarray
+    qpos_adr: np.ndarray
+    dof_adr: np.ndarray
+    body_id: np.ndarray
+    qpos0: np.ndarray
+
+    def qpos(self, q) -> np.ndarray:
+        """MuJoCo's qpos (... x model.nq) for arm joint coordinates ``q`` (... x nq), rad / m."""
+        q = np.asarray(q, float)
+        out = np.array(np.broadcast_to(self.qpos0, q.shape[:-1] + self.qpos0.shape))
+        out[..., self.qpos_adr] = q
+        return out
+
+    def joint_q(self, qpos) -> np.ndarray:
+        """Arm joint coordinates (... x nq) from MuJoCo's qpos (... x model.nq)."""
+        return np.asarray(qpos)[..., self.qpos_adr]
+
+    def joint_v(self, qvel) -> np.ndarray:
+        """Arm joint velocities or generalised forces (... x nq) from a MuJoCo dof vector (... x nv)."""
+        return np.asarray(qvel)[..., self.dof_adr]
+
+    def joint_matrix(self, M) -> np.ndarray:
+        """A dof x dof matrix (nv x nv, e.g. mj_fullM's) in arm joint order (nq x nq)."""
+        return np.asarray(M)[np.ix_(self.dof_adr, self.dof_adr)]
+
+
+def name_map(model: mujoco.MjModel, arm: ArmModel) -> NameMap:
+    """The `NameMap` of ``arm`` in ``model``; ValueError when the two describe different trees.
+
+    Every arm joint must be a MuJoCo hinge (revolute) or slide (prismatic) joint of
+    the same name on the body of the same name, every arm body a MuJoCo body of the
+    same name with the same parent, and every MuJoCo dof an arm joint.
+    """
+    obj = mujoco.mjtObj
+
+    def find(kind, name, what):
+        i = mujoco.mj_name2id(model, kind, name)
+        if i < 0:
+            raise ValueError(f"the simulated model has no {what} named {name!r} (the arm description has one)")
+        return i
+
+    body_id = [find(obj.mjOBJ_BODY, b.name, "body") for b in arm.bodies]
+    for b, bid in zip(arm.bodies, body_id):
+        mj_parent = int(model.body_parentid[bid])
+        want = 0 if b.parent < 0 else body_id[b.parent]
+        if mj_parent != want:
+            raise ValueError(f"body {b.name!r}: parent in the simulated model is "
+                             f"{mujoco.mj_id2name(model, obj.mjOBJ_BODY, mj_parent)!r}, in the arm description "
+                             f"{arm.bodies[b.parent].name if b.parent >= 0 else 'world'!r}")
+    joint_id = []
+    kinds = {REVOLUTE: mujoco.mjtJoint.mjJNT_HINGE, PRISMATIC: mujoco.mjtJoint.mjJNT_SLIDE}
+    for j, bi in zip(arm.joints, arm.joint_bodies):
+        jid = find(obj.mjOBJ_JOINT, j.name, "joint")
+        if int(model.jnt_type[jid]) != int(kinds[j.kind]):
+            raise ValueError(f"joint {j.name!r}: {j.kind} in the arm description, MuJoCo type "
+                             f"{mujoco.mjtJoint(int(model.jnt_type[jid])).name} in the simulated model")
+        if int(model.jnt_bodyid[jid]) != body_id[bi]:
+            raise ValueError(f"joint {j.name!r}: moves body {arm.bodies[bi].name!r} in the arm description, "
+                             f"{mujoco.mj_id2name(model, obj.mjOBJ_BODY, int(model.jnt_bodyid[jid]))!r} "
+                             "in the simulated model")
+        joint_id.append(jid)
+    dof_adr = [int(model.jnt_dofadr[i]) for i in joint_id]
+    extra = sorted(set(range(model.nv)) - set(dof_adr))
+    if extra:
+        names = sorted({mujoco.mj_id2name(model, obj.mjOBJ_JOINT, int(model.dof_jntid[d])) or f"joint{model.dof_jntid[d]}"
+                        for d in extra})
+        raise ValueError(f"the simulated model has degrees of freedom the arm description lacks: joints {names}")
+    return NameMap(
+        joint_names=arm.joint_names, body_names=tuple(b.name for b in arm.bodies),
+        joint_id=_readonly(np.array(joint_id, int).reshape(arm.nq)),
+        qpos_adr=_readonly(np.array([model.jnt_qposadr[i] for i in joint_id], int).reshape(arm.nq)),
+        dof_adr=_readonly(np.array(dof_adr, int).reshape(arm.nq)),
+        body_id=_readonly(np.array(body_id, int).reshape(len(arm.bodies))),
+        qpos0=_readonly(np.array(model.qpos0, float)),
+    )
+
+
 @dataclass(frozen=True)
 class CheckModel:
     """A compiled model ready for the check, and how joint efforts map to controls.
 
-    ``drive[j]`` is the actuator index that drives joint j (model order) and
+    ``drive[j]`` is the actuator index that drives joint j (arm order) and
     ``scale[j]`` the joint effort per unit control (gear x gain), so
     ``ctrl[drive[j]] = tau[j] / scale[j]``. ``ctrl_limit[j]`` is (lo, hi) of
-    that actuator's control, or None when unlimited.
+    that actuator's control, or None when unlimited. ``names`` maps arm joints,
+    dofs and bodies to MuJoCo's (built once per model, by name).
     """
 
     model: mujoco.MjModel
@@ -48,14 +145,12 @@ class CheckModel:
     force_limit: tuple[tuple[float, float] | None, ...]
     notes: tuple[str, ...]
     source: str
+    names: NameMap
 
 
 def _spec_for(path: Path | None, arm: ArmModel) -> mujoco.MjSpec:
     if path is not None and path.suffix.lower() in (".xml", ".mjcf"):
-        try:
-            return mujoco.MjSpec.from_file(str(path))
-        except Exception as e:  # MuJoCo raises ValueError/RuntimeError with its own message
-            raise InputError(str(path), "", f"MuJoCo cannot load this MJCF: {' '.join(str(e).split())}") from None
+        return read_mjcf_spec(path)  # the same spec the arm description was read from
     return build_spec(arm)
 
 
@@ -101,11 +196,9 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
         names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i) for i in np.flatnonzero(model.body_gravcomp)]
         model.body_gravcomp[:] = 0
         notes.append(f"gravity compensation of bodies {names} switched off (it would hold the arm)")
+    names = name_map(model, arm)
     drive, scale, climit, flimit = [], [], [], []
-    for j, name in enumerate(joint_names):
-        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
-        if jid < 0:
-            jid = j
+    for jid in names.joint_id:
         aid = next(i for i in range(model.nu)
                    if model.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[i, 0] == jid
                    and model.actuator_gainprm[i, 0] != 0)
@@ -114,7 +207,7 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
         climit.append(tuple(map(float, model.actuator_ctrlrange[aid])) if model.actuator_ctrllimited[aid] else None)
         flimit.append(tuple(map(float, model.actuator_forcerange[aid])) if model.actuator_forcelimited[aid] else None)
     return CheckModel(model, tuple(drive), tuple(scale), tuple(climit), tuple(flimit), tuple(notes),
-                      str(path) if path else arm.source)
+                      str(path) if path else arm.source, names)
 
 
 def _is_motor(a) -> bool:

@@ -229,7 +229,7 @@ def test_messages_are_foxglove_shaped_and_timed(log_path, results):
     cm = prepare(r.arm, path=r.case.model_path, timestep=r.case.timestep)
     xfrc = prepare_case(r.case, r.arm, cm).xfrc
     w = seen[L.WRENCHES]["loads"][0]
-    assert w["body"] == "arm" and w["mujoco_body"] == r.loads[0].body + 1
+    assert w["body"] == "arm" and w["mujoco_body"] == r.mujoco_bodies[r.loads[0].body]
     got = np.array(w["xfrc_applied"]["force"] + w["xfrc_applied"]["torque"])
     assert np.array_equal(got, xfrc[r.loads[0].body + 1])
     np.testing.assert_allclose(w["point_world"], data.xpos[r.loads[0].body + 1]

@@ -324,11 +324,14 @@ def _render_job(job: dict, model, rend, arm, *, width: int, height: int) -> None
     import mujoco
     import numpy as np
 
+    from eqcheck.sim.model import name_map
+
     data = mujoco.MjData(model)
     q = np.asarray(job["q"], float)
-    if len(q) != model.nq:
-        raise ValueError(f"pose has {len(q)} values, model has nq = {model.nq}")
-    data.qpos[:] = q
+    if len(q) != arm.nq:
+        raise ValueError(f"pose has {len(q)} values, the arm has {arm.nq} joints")
+    names = name_map(model, arm)  # arm joints and bodies by name: MuJoCo's order may differ
+    data.qpos[:] = names.qpos(q)
     mujoco.mj_forward(model, data)
     # joint axes in world (MuJoCo's xaxis), kinds from the arm
     rev, pri = [], []
@@ -344,12 +347,12 @@ def _render_job(job: dict, model, rend, arm, *, width: int, height: int) -> None
     # what to draw (world): loads, centres of mass, weights
     loads = []
     for ld in job["loads"]:
-        b = int(ld["body"]) + 1
+        b = int(names.body_id[int(ld["body"])])
         p = data.xpos[b] + data.xmat[b].reshape(3, 3) @ np.asarray(ld["point"], float)
         com = data.xipos[b].copy()
         loads.append((p, np.asarray(ld["force"], float), np.asarray(ld["moment"], float), ld.get("label", ""), com))
-    moving = [i + 1 for i, b in enumerate(arm.bodies) if arm.moves(i) and b.mass > 0]
-    coms = [(data.xipos[b].copy(), arm.bodies[b - 1].mass) for b in moving]
+    moving = [i for i, b in enumerate(arm.bodies) if arm.moves(i) and b.mass > 0]
+    coms = [(data.xipos[names.body_id[i]].copy(), arm.bodies[i].mass) for i in moving]
     weights = [(c, m * gvec) for c, m in coms] if job["gravity"] and np.linalg.norm(gvec) > 0 else []
 
     # extent of the arm in the view plane (geom centres +- bounding radius)

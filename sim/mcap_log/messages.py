@@ -22,7 +22,7 @@ class CaseContext:
     """What the runs of one case share: frames, the loads' xfrc_applied (as the check applied them), poses.
 
     Everything comes from the `CaseResult`: the xfrc_applied rows are the check's
-    own (``load_xfrc``), and arm body i is MuJoCo body i + 1, so no model is
+    own (``load_xfrc``), and arm body i is MuJoCo body ``r.mujoco_bodies[i]`` (by name), so no model is
     compiled here. Two steps: the constructor says which configurations it needs
     the kinematics of (``fk_rows``: q0 and the tf rows of every run that leaves
     q0), and `set_kinematics` takes them, so that the cases of one arm share one
@@ -38,7 +38,7 @@ class CaseContext:
         self.xfrc = np.asarray(r.load_xfrc, float).reshape(len(r.loads), 6)
         total: dict[int, np.ndarray] = {}
         for ld, x in zip(r.loads, self.xfrc):  # summed in load order, as sim.wrenches.xfrc_applied does
-            b = ld.body + 1
+            b = r.mujoco_bodies[ld.body]
             total[b] = (total[b] if b in total else np.zeros(6)) + x
         self.xfrc_total = {b: total[b] for b in sorted(total) if np.any(total[b])}
         self.body_names = [b.name for b in arm.bodies]
@@ -95,7 +95,7 @@ class CaseContext:
             self.poses[label] = (keep, np.broadcast_to(self.pose0, (len(keep), pose.shape[1])))
         # the one wrenches message of the case (the same loads in every run)
         self.wrenches = json_bytes({"timestamp": {"sec": 0, "nsec": 0}, "loads": [
-            {"body": arm.bodies[ld.body].name, "mujoco_body": ld.body + 1, "point_body": list(ld.point),
+            {"body": arm.bodies[ld.body].name, "mujoco_body": r.mujoco_bodies[ld.body], "point_body": list(ld.point),
              "point_world": p.tolist(), "force": list(ld.force), "moment": list(ld.moment),
              "xfrc_applied": {"force": x[:3].tolist(), "torque": x[3:].tolist()}}
             for ld, x, p in zip(r.loads, self.xfrc, self.load_points0)]})
@@ -119,7 +119,7 @@ class CaseContext:
 
     def load_json(self) -> list[dict]:
         arm, r = self.r.arm, self.r
-        return [{"body": arm.bodies[ld.body].name, "body_index": ld.body, "mujoco_body": ld.body + 1,
+        return [{"body": arm.bodies[ld.body].name, "body_index": ld.body, "mujoco_body": r.mujoco_bodies[ld.body],
                  "point_body": list(ld.point), "point_world_q0": p.tolist(),
                  "force": list(ld.force), "moment": list(ld.moment),
                  "xfrc_applied": {"force": x[:3].tolist(), "torque": x[3:].tolist()}}
