@@ -43,7 +43,7 @@ import numpy as np
 from eqcheck.analysis.kinematics import topology
 from eqcheck.analysis.wrench import Load
 from eqcheck.models.arm import PRISMATIC, ArmModel
-from eqcheck.models.errors import InputError
+from eqcheck.models.errors import InputError, fmt_bytes, fmt_count
 
 __all__ = [
     "Axis",
@@ -58,12 +58,16 @@ __all__ = [
     "capacities",
     "DEFAULT_CHUNK",
     "MAX_POSES",
+    "MAX_SWEEP_BYTES",
+    "sweep_bytes",
 ]
 
 DEFAULT_CHUNK = 100_000  # poses per chunk (one Dask task)
 BLOCK = 8192  # poses per vectorised block inside the kernel (cache locality)
 SAMPLE_BLOCK = 1 << 16  # random samples are drawn in blocks of this many: independent of the chunking
 MAX_POSES = 50_000_000  # poses x payloads: above this a sweep is refused (memory of the map)
+MAX_SWEEP_BYTES = 16 * 2**30  # memory of the map and what is derived from it: refused above this (24 GiB machine)
+MAP_COPIES = 5  # arrays of the size of tau alive at the peak: tau, |tau|, headroom, utilisation, the score
 LIMIT_SLACK = 1e-9
 UNLIMITED_REVOLUTE = (-math.pi, math.pi)
 
@@ -89,11 +93,20 @@ class Axis:
     def swept(self) -> bool:
         return self.stop > self.start
 
+    @property
+    def count(self) -> int:
+        """How many values `values` has, computed without building them (a Python int, never overflows)."""
+        if self.step is None or not self.swept:
+            return 1
+        n = (self.stop - self.start) / self.step
+        if not math.isfinite(n):  # a step so small that the ratio overflows: more than any limit
+            return 2**1024
+        return int(math.floor(n + 1e-9)) + 1
+
     def values(self) -> np.ndarray:
         if self.step is None or not self.swept:
             return np.array([self.start])
-        n = int(math.floor((self.stop - self.start) / self.step + 1e-9)) + 1
-        return self.start + self.step * np.arange(n)
+        return self.start + self.step * np.arange(self.count)
 
 
 @dataclass(frozen=True)
@@ -122,13 +135,14 @@ class SweepSpec:
 
     @property
     def grid_shape(self) -> tuple[int, ...]:
-        return tuple(len(a.values()) for a in self.axes)
+        return tuple(a.count for a in self.axes)
 
     @property
     def npose(self) -> int:
+        """Poses of the sweep (exact Python int: a grid too big for int64 is still counted right)."""
         if self.mode == "samples":
             return self.nsamples
-        return int(np.prod(self.grid_shape, dtype=np.int64)) if self.axes else 1
+        return math.prod(self.grid_shape)
 
     @property
     def payload_masses(self) -> np.ndarray:
@@ -150,7 +164,7 @@ def _limits(joint) -> tuple[float, float] | None:
 
 def make_spec(arm: ArmModel, ranges: dict | None = None, *, samples: int | None = None, seed: int = 0,
               loads=(), payload: Payload | None = None, gravity: bool = True, file: str = "",
-              max_poses: int = MAX_POSES) -> SweepSpec:
+              max_poses: int = MAX_POSES, max_bytes: int = MAX_SWEEP_BYTES) -> SweepSpec:
     """Validate and complete a sweep description; bad input raises `InputError`.
 
     ``ranges``: joint name -> (start, stop, step) SI, step None for a single value
@@ -161,6 +175,8 @@ def make_spec(arm: ArmModel, ranges: dict | None = None, *, samples: int | None 
     """
     ranges = dict(ranges or {})
     names = arm.joint_names
+    if not names:
+        raise InputError(file or arm.source, "model", f"{arm.name!r} has no joints: nothing to sweep")
     for name in ranges:
         if name not in names:
             raise InputError(file, "--grid", f"unknown joint {name!r}; the model's joints are {list(names)}")
@@ -201,12 +217,23 @@ def make_spec(arm: ArmModel, ranges: dict | None = None, *, samples: int | None 
             axes.append(Axis(j.name, v, v, None))
     spec = SweepSpec("samples" if samples is not None else "grid", tuple(axes), int(samples or 0), int(seed),
                      tuple(loads), payload, bool(gravity))
-    total = spec.npose * len(spec.payload_masses)
-    if total > max_poses:
-        raise InputError(file, "--grid" if samples is None else "--samples",
-                         f"{spec.npose} poses x {len(spec.payload_masses)} payloads = {total} exceeds the limit "
-                         f"{max_poses}: use coarser steps or fewer samples")
+    npay = len(payload.masses) if payload is not None else 1
+    total = spec.npose * npay
+    need = sweep_bytes(spec.npose, npay, arm.nq)
+    if total > max_poses or need > max_bytes:
+        option = "--grid" if samples is None else "--samples"
+        raise InputError(file, option, f"{fmt_count(spec.npose)} poses x {npay} payloads = {fmt_count(total)}: the "
+                                       f"map would need {fmt_bytes(need)} of memory; this exceeds the limit "
+                                       f"({max_poses:,} poses, {fmt_bytes(max_bytes)}): use coarser {option} steps, "
+                                       "fewer samples or fewer payload masses")
     return spec
+
+
+def sweep_bytes(npose: int, npayload: int, nq: int) -> int:
+    """Memory (bytes) a sweep of ``npose`` poses and ``npayload`` masses needs at its peak, estimated before
+    anything is allocated: the poses (npose x nq) and `MAP_COPIES` arrays of the size of tau
+    (npose x npayload x nq) float64."""
+    return 8 * nq * npose * (1 + MAP_COPIES * npayload)
 
 
 def poses(spec: SweepSpec, start: int, stop: int) -> np.ndarray:

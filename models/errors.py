@@ -26,3 +26,22 @@ def fmt(value) -> str:
     """A short, readable rendering of an offending value for messages."""
     text = repr(value)
     return text if len(text) <= 80 else text[:77] + "..."
+
+
+def fmt_bytes(n: float) -> str:
+    """A byte count for messages, in binary units: 1536 -> '1.5 KiB', 2.1e14 -> '189 TiB'."""
+    if n >= 1e300:
+        return "more than 1e300 B"
+    n = float(n)
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n < 1024:
+            return f"{n:.3g} {unit}"
+        n /= 1024
+    return f"{n:.3g} EiB"
+
+
+def fmt_count(n: int) -> str:
+    """A count for messages: exact with thousands separators up to 1e12, else 3 digits ('1.8e+11' ...)."""
+    if n < 10**12:
+        return f"{n:,}"
+    return f"{float(n):.3g}" if n < 10**300 else "more than 1e300"

@@ -29,7 +29,7 @@ from pathlib import Path
 
 from eqcheck.models import units
 from eqcheck.models.arm import PRISMATIC, ArmModel
-from eqcheck.models.errors import InputError, fmt
+from eqcheck.models.errors import InputError, fmt, fmt_bytes, fmt_count
 from eqcheck.models.tomlread import Reader, load_toml
 
 TOP_KEYS = {"model", "units", "check", "case", "description", "name"}
@@ -39,6 +39,9 @@ CASE_KEYS = {"name", "q", "gravity", "tau_claimed", "load", "model", "descriptio
 LOAD_KEYS = {"body", "point", "force", "moment", "description"}
 DEFAULT_CHECK = {"duration": 2.0, "timestep": 0.001, "tolerance": 1e-6}
 LIMIT_SLACK = 1e-9  # rad or m: a pose this close to a limit counts as on it, not beyond
+MAX_STEPS = 10**9  # simulated steps per run (duration / timestep): above this a case is refused before any
+#                    work (1e9 steps of even a 1-joint arm hold 20 GiB of states); sim.check budgets the memory
+MIN_TIMESTEP = 1e-9  # s: a smaller timestep is not a simulation setting (h^2 M^-1 dtau underflows the drift)
 
 
 @dataclass(frozen=True)
@@ -161,6 +164,9 @@ def load_scenario(path: str | Path, *, overrides: dict | None = None, arm_loader
         else:
             raise cr.error("model", "no model: set the top-level 'model' (or a per-case 'model')")
         joints = arm.joints
+        if not joints:
+            raise InputError(file, cr.field("model") if cr.has("model") else "model", f"the model {mpath.name} has no joints: nothing to "
+                                                                 "check (a scenario needs a model with joints)")
         raw_q = cr.vector("q", None)
         if len(raw_q) != len(joints):
             raise cr.error("q", f"has {len(raw_q)} values but the model {mpath.name} has {len(joints)} joints "
@@ -203,14 +209,48 @@ def load_scenario(path: str | Path, *, overrides: dict | None = None, arm_loader
             if cr.has(k):
                 opts[k] = cr.number(k, positive=True)
         opts.update(overrides)
-        if opts["timestep"] > opts["duration"]:
-            raise cr.error("timestep", f"timestep {opts['timestep']} s is longer than the duration {opts['duration']} s")
+
+        def where(k: str) -> str:  # the option or field a setting of this case came from
+            return f"--{k}" if k in overrides else cr.field(k) if cr.has(k) else f"check.{k}"
+
         for k, v in opts.items():
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise InputError(file, k, f"must be a positive number, got {fmt(v)}")
+                raise InputError(file, where(k), f"must be a positive number, got {fmt(v)}")
+        if opts["timestep"] > opts["duration"]:
+            raise InputError(file, where("timestep"), f"timestep {opts['timestep']} s is longer than the duration "
+                                                      f"{opts['duration']} s")
+        check_steps(file, opts["duration"], opts["timestep"], nq=len(joints), duration_field=where("duration"),
+                    timestep_field=where("timestep"))
         cases.append(CaseSpec(
             name=name, model_path=mpath, q=tuple(q), gravity=cr.boolean("gravity", True), loads=tuple(loads),
             tau_claimed=tau_claimed, duration=float(opts["duration"]), timestep=float(opts["timestep"]),
             tolerance=float(opts["tolerance"]), description=cr.string("description", ""),
         ))
     return Scenario(Path(path), length_unit, angle_unit, tuple(cases), arms)
+
+
+def check_steps(file: str, duration: float, timestep: float, *, nq: int, duration_field: str = "--duration",
+                timestep_field: str = "--timestep") -> int:
+    """The steps per run of a check (duration / timestep), or InputError before anything is allocated.
+
+    Refused: a timestep below `MIN_TIMESTEP`, or more than `MAX_STEPS` steps (the
+    message gives the count and what the states alone would need). ``nq``: the
+    arm's joints (for that figure); the fields name where the settings came from.
+    """
+    if not timestep >= MIN_TIMESTEP:
+        raise InputError(file, timestep_field, f"timestep {timestep:g} s is below {MIN_TIMESTEP:g} s: not a "
+                                               "simulation timestep (raise it)")
+    steps = duration / timestep
+    if not steps <= MAX_STEPS:
+        states = steps * 8 * (1 + 2 * nq)  # at least time, q and qdot per step, float64
+        opt = duration_field if duration_field.startswith("--") else "the duration (or --duration)"
+        opt_h = timestep_field if timestep_field.startswith("--") else "the timestep (or --timestep)"
+        raise InputError(file, duration_field, _too_many_steps(duration, timestep, steps, states, opt, opt_h))
+    return max(1, int(round(steps)))
+
+
+def _too_many_steps(duration: float, timestep: float, steps: float, states: float, opt: str, opt_h: str) -> str:
+    need = f"at least {fmt_bytes(states)}" if states < 1e300 else "more memory than exists"
+    return (f"duration {duration:g} s at timestep {timestep:g} s is {fmt_count(int(min(steps, 1e301)))} steps per "
+            f"run, more than the {MAX_STEPS:,} a check allows (the states alone would need {need}): shorten {opt} "
+            f"or raise {opt_h}")

@@ -23,7 +23,8 @@ from eqcheck.analysis.kinematics import forward_kinematics, topology
 from eqcheck.analysis.statics import tau_eq_jacobian, tau_eq_recursive
 from eqcheck.analysis.wrench import Load, LoadBatch, resolve_load
 from eqcheck.models.arm import ArmModel
-from eqcheck.models.scenario import CaseSpec, Scenario
+from eqcheck.models.errors import InputError, fmt_bytes, fmt_count
+from eqcheck.models.scenario import MAX_STEPS, CaseSpec, Scenario
 from eqcheck.sim.model import CheckModel, prepare
 from eqcheck.analysis.linear import Response, Stability, linear_response, linear_responses
 from eqcheck.sim.verdict import Verdict, horizon_and_resolution, judge
@@ -32,6 +33,11 @@ from eqcheck.sim.wrenches import generalized_load, xfrc_applied
 CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 MUJOCO_AGREEMENT = 1e-9  # relative: analytic vs MuJoCo inverse dynamics
+MAX_CHECK_BYTES = 16 * 2**30  # estimated peak memory of one check (`check_cost`): refused above (24 GiB machine)
+LOG_FRAME_BYTES = 600  # per logged frame and (1 + nq): the log's messages and text while it is written (measured
+#                        53 MB for the seed report logged at every step: 40,020 frames, nq = 2)
+AUTO_LOG_FRAMES = 64  # frames per run a --log-every auto log keeps, at most (25 evenly spaced + the head)
+RESPONSE_CHUNK = 256  # cases per batched linear response (`_responses`)
 
 
 @dataclass(frozen=True, eq=False)
@@ -221,6 +227,8 @@ def prepare_cases(cases, arm: ArmModel, cm: CheckModel) -> list[_Prepared]:
     makes one call of each analytic function over all its poses and loads.
     """
     cases = list(cases)
+    if not arm.nq:
+        raise InputError(arm.source, "model", f"{arm.name!r} has no joints: nothing to check")
     out: list[_Prepared | None] = [None] * len(cases)
     loads_all = [resolve_loads(arm, c) for c in cases]
     groups: dict[tuple, list[int]] = {}
@@ -394,9 +402,122 @@ def _unpack(model: mujoco.MjModel, names, q0: np.ndarray, states: np.ndarray, ti
     return time, q, qdot
 
 
-def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: int | None = None
-                 ) -> list[CaseResult]:
-    """Simulate the analytic (and claimed) torques of prepared cases and judge them."""
+@dataclass(frozen=True)
+class CheckCost:
+    """What a check will take, estimated before anything is simulated or allocated.
+
+    ``steps``: simulated steps over every run; ``bytes``: estimated peak memory
+    (float64 states, controls, the runs' arrays, the linear responses G(t), the
+    log); ``parts``: those bytes by what holds them; ``worst``: the case that needs the
+    most (name, duration s, timestep s, steps per run).
+    """
+
+    steps: int
+    bytes: int
+    parts: dict
+    worst: tuple[str, float, float, int] | None
+
+
+def check_cost(items: list[_Prepared], *, log_every=None) -> CheckCost:
+    """Estimate the memory of simulating, judging (and logging, ``log_every`` 'auto' or N) prepared cases.
+
+    Per run of nstep steps: the rollout's states (nstep x nstate) and its control
+    input (nstep x ncontrol, twice: the repeated array and rollout's copy; one group
+    at a time), and time, q, qdot, drift, effort
+    (nt x (1 + 4 nq + nv)); per case G(t) (nt x nq x nq), plus the batched response's
+    complex work arrays; the log's frames (`LOG_FRAME_BYTES` x (1 + nq) each).
+    A duration / timestep beyond `MAX_STEPS` is a cost beyond any limit (never
+    converted to an int).
+    """
+    parts = {"states": 0, "controls": 0, "runs": 0, "responses": 0, "log": 0}
+    steps_total, worst, worst_bytes = 0, None, -1.0
+    groups: dict[tuple, float] = {}
+    for it in items:
+        ratio = it.case.duration / it.case.timestep
+        nruns = 1 + (it.case.tau_claimed is not None)
+        if not ratio <= MAX_STEPS:  # also NaN
+            return CheckCost(2**1024, 2**1024, parts, (it.case.name, it.case.duration, it.case.timestep, 2**1024))
+        nstep = max(1, int(round(ratio)))
+        nt = nstep + 1
+        m = it.model
+        nq, nv = it.arm.nq, m.nv
+        nstate = mujoco.mj_stateSize(m, STATE_SPEC) + m.nsensordata
+        ncontrol = m.nu + 6 * m.nbody
+        case_bytes = {
+            "states": 8 * nruns * nstep * nstate,
+            "runs": 8 * nruns * nt * (1 + 4 * nq + nv),
+            "responses": 8 * nt * nq * nq,
+            "log": 0,
+        }
+        if log_every is not None:
+            frames = AUTO_LOG_FRAMES if log_every == "auto" else nt // max(int(log_every), 1) + 2
+            case_bytes["log"] = nruns * min(frames, nt) * LOG_FRAME_BYTES * (1 + nq)
+        for k, v in case_bytes.items():
+            parts[k] += v
+        key = (id(it.cm.model), nstep)
+        groups[key] = groups.get(key, 0) + 2 * 8 * nruns * nstep * ncontrol  # np.repeat's and rollout's copy
+        steps_total += nruns * nstep
+        if sum(case_bytes.values()) > worst_bytes:
+            worst_bytes = sum(case_bytes.values())
+            worst = (it.case.name, it.case.duration, it.case.timestep, nstep)
+    parts["controls"] = int(max(groups.values(), default=0))
+    # the batched linear response's work array g(t) (complex) of up to RESPONSE_CHUNK cases of one grid at once
+    grids: dict[tuple, int] = {}
+    for it in items:
+        key = (it.arm.nq, max(1, int(round(it.case.duration / it.case.timestep))) + 1)
+        grids[key] = min(grids.get(key, 0) + 1, RESPONSE_CHUNK)
+    parts["responses"] += max((16 * n * nt * nq for (nq, nt), n in grids.items()), default=0)
+    return CheckCost(steps_total, int(sum(parts.values())), parts, worst)
+
+
+def require_budget(items: list[_Prepared], *, file: str = "", log_every=None,
+                   max_bytes: int = MAX_CHECK_BYTES) -> CheckCost:
+    """`check_cost` of the cases, or InputError (the figures and what to change) when above ``max_bytes``."""
+    cost = check_cost(items, log_every=log_every)
+    if cost.bytes <= max_bytes:
+        return cost
+    name, duration, timestep, nstep = cost.worst
+    if cost.bytes >= 2**1024:
+        need = "more memory than exists"
+    else:
+        big = sorted(((v, k) for k, v in cost.parts.items() if v), reverse=True)[:3]
+        need = (f"{fmt_bytes(cost.bytes)} of memory ({', '.join(f'{k} {fmt_bytes(v)}' for v, k in big)}) and "
+                f"about {_seconds_text(cost.steps * _step_seconds(items))} of simulation")
+    many = f" (and {len(items) - 1} more cases)" if len(items) > 1 else ""
+    log = "; or log fewer steps (--log-every)" if log_every is not None and cost.parts["log"] > cost.bytes / 3 else ""
+    raise InputError(file, f"case {name!r}", f"duration {duration:g} s at timestep {timestep:g} s is "
+                     f"{fmt_count(nstep)} steps per run{many}: the check would need {need}, more than the "
+                     f"{fmt_bytes(max_bytes)} it may use; shorten the duration (--duration) or raise the timestep "
+                     f"(--timestep), or check fewer cases at a time{log}")
+
+
+def _step_seconds(items: list[_Prepared]) -> float:
+    """Seconds per simulated step, measured on the largest model (a few hundred steps; only when refusing)."""
+    import time
+
+    m = max((it.model for it in items), key=lambda m: m.nv + m.nbody)
+    d = mujoco.MjData(m)
+    t0 = time.perf_counter()
+    for _ in range(200):
+        mujoco.mj_step(m, d)
+    return (time.perf_counter() - t0) / 200 / max(1, os.cpu_count() or 1)
+
+
+def _seconds_text(s: float) -> str:
+    for unit, k in (("days", 86400), ("h", 3600), ("min", 60)):
+        if s >= 2 * k:
+            return f"{s / k:.3g} {unit}"
+    return f"{s:.3g} s"
+
+
+def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: int | None = None,
+                 log_every=None, file: str = "") -> list[CaseResult]:
+    """Simulate the analytic (and claimed) torques of prepared cases and judge them.
+
+    The memory it needs is estimated first (`require_budget`; ``log_every`` adds the
+    log that will be written of the results): a check that would not fit is bad input.
+    """
+    require_budget(items, file=file, log_every=log_every)
     jobs = []  # (item index, label, tau)
     for i, it in enumerate(items):
         jobs.append((i, "analytic", it.tau_eq))
@@ -468,8 +589,8 @@ def _responses(items: list[_Prepared]) -> dict[int, Response]:
     out: dict[int, Response] = {}
     for (nq, nstep, h), idx in groups.items():
         time = np.arange(nstep + 1) * h
-        for k in range(0, len(idx), 256):  # bounded memory: G is (n x nt x nq x nq)
-            chunk = idx[k:k + 256]
+        for k in range(0, len(idx), RESPONSE_CHUNK):  # bounded memory: G is (n x nt x nq x nq)
+            chunk = idx[k:k + RESPONSE_CHUNK]
             rs = linear_responses(np.array([items[i].M for i in chunk]), np.array([items[i].K_sim for i in chunk]),
                                   time)
             out.update(zip(chunk, rs))
@@ -515,10 +636,15 @@ def joint_effort(cm: CheckModel, ctrl: np.ndarray) -> np.ndarray:
 
 
 def check_scenario(scenario: Scenario, *, use_rollout: bool = True, nthread: int | None = None,
-                   progress=None) -> list[CaseResult]:
-    """Run every case of a scenario. ``progress(n_done, n_total)`` is called while preparing."""
+                   progress=None, log_every=None) -> list[CaseResult]:
+    """Run every case of a scenario. ``progress(n_done, n_total)`` is called while preparing.
+
+    ``log_every`` ('auto' or N, None for no log): the log that will be written of the
+    results, counted in the memory estimate made before anything is simulated.
+    """
     items = _prepare_all(scenario, progress)
-    return run_prepared(items, use_rollout=use_rollout, nthread=nthread)
+    return run_prepared(items, use_rollout=use_rollout, nthread=nthread, log_every=log_every,
+                        file=str(scenario.path))
 
 
 def _prepare_all(scenario: Scenario, progress=None) -> list[_Prepared]:

@@ -86,7 +86,8 @@ def cmd_run(args) -> int:
     failed = False
     tables = []
     for sc in scenarios:
-        results = check_scenario(sc, progress=_progress(len(sc.cases), sc.path.name))
+        results = check_scenario(sc, progress=_progress(len(sc.cases), sc.path.name),
+                                 log_every=None if args.no_log else args.log_every)
         if not args.no_log:
             from eqcheck.sim.mcap_log import write_log
 

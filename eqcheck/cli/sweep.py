@@ -139,6 +139,8 @@ def parse_payload(text: str, arm, *, length_unit: str):
     """--payload BODY:M0:M1:DM[@P] or BODY:M[@P] -> (body, point or None, masses kg)."""
     import numpy as np
 
+    from eqcheck.analysis.sweep import MAX_POSES
+
     L = units.LENGTH[length_unit]
     head, point = _split_point(text, "--payload", L)
     m = re.fullmatch(rf"\s*([^:]+?)\s*:\s*({_NUM})(?::({_NUM}):({_NUM}))?\s*", head)
@@ -155,7 +157,11 @@ def parse_payload(text: str, arm, *, length_unit: str):
             raise _fail("--payload", f"mass step must be > 0, got {dm:g} kg in {text!r}")
         if m1 < m0:
             raise _fail("--payload", f"mass range {m0:g}..{m1:g} kg is empty in {text!r}")
-        n = int(math.floor((m1 - m0) / dm + 1e-9)) + 1
+        ratio = (m1 - m0) / dm
+        if not ratio < MAX_POSES:  # counted before anything is allocated (also catches an overflowing ratio)
+            raise _fail("--payload", f"{m0:g}..{m1:g} kg in steps of {dm:g} kg is {ratio:.3g} masses, more than "
+                                     f"the {MAX_POSES:,} a sweep allows: use a larger mass step")
+        n = int(math.floor(ratio + 1e-9)) + 1
         masses = tuple(float(x) for x in m0 + dm * np.arange(n))
     if min(masses) < 0:
         raise _fail("--payload", f"masses must be >= 0 kg, got {min(masses):g} in {text!r}")
@@ -209,6 +215,13 @@ def cmd_sweep(args) -> int:
     if not model.is_file():
         raise InputError(str(model), "", "model file not found")
     arm = load_arm(model)
+    if not arm.nq:
+        raise InputError(str(model), "model", f"{arm.name!r} has no joints: nothing to sweep")
+    if args.verify:  # the verification's settings are refused before the sweep, not after its files exist
+        from eqcheck.models.scenario import DEFAULT_CHECK, check_steps
+
+        check_steps("", args.duration or DEFAULT_CHECK["duration"], args.timestep or DEFAULT_CHECK["timestep"],
+                    nq=arm.nq)
     ranges = parse_grid(args.grid, arm, angle_unit=args.angle_unit, length_unit=args.length_unit)
     samples = args.samples
     if samples is None and not any(v[1] > v[0] for v in ranges.values()):
