@@ -3,6 +3,8 @@
 Format (documented in ``models/README.md``)::
 
     model = "../seed_arm_rr.toml"   # relative to this file: CAD parameter file (.toml) or MJCF (.xml)
+    name = "..."                    # optional: the report's title
+    description = "..."             # optional: a paragraph under the report's title
     [units]                         # optional: length = m | cm | mm | in; angle = rad | deg
     [check]                         # optional defaults: duration (s), timestep (s), tolerance (rad or m)
     [[case]]
@@ -84,6 +86,8 @@ class Scenario:
     angle_unit: str
     cases: tuple[CaseSpec, ...]
     arms: dict  # model path -> ArmModel
+    name: str = ""  # the file's optional top-level ``name`` (reports use it as their title)
+    description: str = ""  # the file's optional top-level ``description``
 
     @property
     def length(self) -> float:
@@ -226,7 +230,8 @@ def load_scenario(path: str | Path, *, overrides: dict | None = None, arm_loader
             tau_claimed=tau_claimed, duration=float(opts["duration"]), timestep=float(opts["timestep"]),
             tolerance=float(opts["tolerance"]), description=cr.string("description", ""),
         ))
-    return Scenario(Path(path), length_unit, angle_unit, tuple(cases), arms)
+    return Scenario(Path(path), length_unit, angle_unit, tuple(cases), arms, name=top.string("name", ""),
+                    description=top.string("description", ""))
 
 
 def check_steps(file: str, duration: float, timestep: float, *, nq: int, duration_field: str = "--duration",

@@ -21,7 +21,7 @@ from eqcheck.models.errors import InputError
 from eqcheck.models.scenario import load_scenario
 from eqcheck.sim.check import check_scenario
 from eqcheck.cli.main import main
-from eqcheck.cli.report import command_line
+from eqcheck.cli.report import command_line, versions
 from eqcheck.report.render import LoadMark, PoseJob, render_poses, view_frame
 from eqcheck.analysis.report_s import tau_report_S
 from eqcheck.report.markdown import build_markdown
@@ -201,7 +201,7 @@ def test_report_command_on_the_pr_arm(tmp_path, capsys):
     text = (out / "report.md").read_text()
     assert "### slide-and-hold" in text and "joint1 (N)" in text and "joint2 (N*mm)" in text
     assert "no picture: rendering switched off" in text
-    assert "applied as stated it drifts" in text  # 400 N*mm is not the holding torque
+    assert "applied as stated it **does NOT hold in MuJoCo**" in text  # 400 N*mm is not the holding torque
     import json
 
     d = json.loads((tmp_path / "r.json").read_text())
@@ -257,7 +257,8 @@ def test_report_command_on_an_mjcf_arm_without_gl(tmp_path):
     # the tables hold the same numbers as a run without any picture
     sc_loaded = load_scenario(sc)
     entries = entries_for([sc_loaded], [check_scenario(sc_loaded)])
-    assert comparable(text) == comparable(build_markdown(entries, command=command_line([sc], out, "report.md")))
+    assert comparable(text) == comparable(build_markdown(entries, command=command_line([sc], out, "report.md"),
+                                                         versions=versions()))
 
 
 def test_render_never_raises_without_gl(tmp_path):

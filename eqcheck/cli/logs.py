@@ -13,6 +13,7 @@ import textwrap
 from pathlib import Path
 
 from eqcheck.models.errors import InputError
+from eqcheck.report import words
 
 EXIT_OK, EXIT_INPUT = 0, 2
 
@@ -72,7 +73,7 @@ def format_inspect(log, summary: dict) -> str:
         types = c["joint_types"]
         qu = _units(types, "rad", "m")
         tu = _units(types, "N*m", "N")
-        verdict = {True: "PASS", False: "FAIL", None: "not simulated"}[c["passed"]]
+        verdict = words.verdict(c["passed"])
         lines.append("")
         lines.append(f"case {c['name']}: {verdict}   model {Path(c['model'] or '?').name} (sha256 "
                      f"{(c['model_sha256'] or '')[:12]}...), {c['integrator']}, timestep {c['timestep']:.4g} s, "
@@ -82,7 +83,7 @@ def format_inspect(log, summary: dict) -> str:
         lines.append(f"  tau_eq        {_vec(c['tau_eq'])} {tu}  (analytic)")
         if c["tau_claimed"] is not None:
             cl = c["runs"].get("claimed", {})
-            holds = {True: "holds", False: "does NOT hold", None: "not simulated"}[cl.get("passed")]
+            holds = words.claim_in_mujoco(cl.get("passed"))
             lines.append(f"  tau claimed   {_vec(c['tau_claimed'])} {tu}  off by {_vec(c['claimed_error'], 4)}: {holds}")
         lines.append(f"  resolution    {_vec(c['resolution'], 2)} {tu}  (smallest torque error per joint that this "
                      "horizon and tolerance would catch)")

@@ -57,6 +57,15 @@ def command_line(scenarios, out_dir, name: str, extra=()) -> str:
     return " ".join(shlex.quote(x) for x in parts)
 
 
+def versions() -> str:
+    """'eqcheck X, MuJoCo Y': what made a user's report (the numbers depend on both)."""
+    import mujoco
+
+    from eqcheck import __version__
+
+    return f"eqcheck {__version__}, MuJoCo {mujoco.__version__}"
+
+
 def cmd_report(args) -> int:
     from eqcheck.sim.check import check_scenario
     from eqcheck.cli.main import EXIT_FAIL, EXIT_OK, UsageError, _load, _scenarios
@@ -79,7 +88,8 @@ def cmd_report(args) -> int:
     command = command_line(paths, args.output, args.name, extra)
     backends = () if args.no_render else tuple(b.strip() for b in args.gl.split(",") if b.strip())
     out = write_report(entries, args.output, name=args.name, render=not args.no_render, plots=not args.no_plots,
-                       backends=backends, width=width, height=height, command=command, json_path=args.json)
+                       backends=backends, width=width, height=height, command=command, json_path=args.json,
+                       versions=versions())
     n = sum(len(e.results) for e in entries)
     print(f"wrote {out.markdown} ({n} cases, {len(out.images)} images; pictures: {out.render_message})")
     if args.json:

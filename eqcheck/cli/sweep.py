@@ -34,7 +34,7 @@ poses:
                                        default when no --grid is given: --samples 10000
   Joints not named by --grid: held at 0 (or the limit nearest 0) in a grid, sampled over their
   whole range with --samples. Unlimited revolute joints range over [-pi, pi].
-  UNIT: deg | rad (revolute), m | cm | mm | in (prismatic); default --angle-unit / --length-unit
+  UNIT: rad | deg (revolute), m | cm | mm | in | ft (prismatic); default --angle-unit / --length-unit
   (rad and m), e.g. joint1=0:180:10deg or slide=0:0.4:0.05.
 
 loads (world axes; points in the frame of BODY, a body or CAD part name, in --length-unit):
@@ -46,7 +46,10 @@ loads (world axes; points in the frame of BODY, a body or CAD part name, in --le
 
 output: DIR/sweep.npz (named SI arrays: q, tau, capacity, headroom, utilisation, payload_mass,
   joint_names, grid_shape, axis_<joint>, worst_*), DIR/sweep.png (heat map for 2 swept joints
-  of a grid, curves for 1, histograms otherwise), a table or (--json) one JSON object in SI.
+  of a grid, curves for 1, histograms otherwise; the colour is the worst case over the payloads at
+  each pose, headroom red below 0; a joint whose torque is the same in every pose shows that value),
+  a table (q in the units of the map's axes: --angle-unit, rad shown as deg; --length-unit) or
+  (--json) one JSON object in SI.
 exit status: 0 every verified pose holds and no rated joint is beyond its capacity; 1 otherwise;
   2 bad input (one line on stderr).
 """
@@ -199,7 +202,7 @@ def cmd_sweep(args) -> int:
     from eqcheck.analysis.sweep import Payload, make_spec, sweep
     from eqcheck.analysis.wrench import resolve_load
     from eqcheck.models.mjcf import load_arm
-    from eqcheck.report.plots import plot_map
+    from eqcheck.report.plots import plot_map, sweep_size
     from eqcheck.sim.sweep import save_npz, verify
 
     for name, val in (("--samples", args.samples), ("--chunk", args.chunk), ("--threads", args.threads)):
@@ -253,9 +256,9 @@ def cmd_sweep(args) -> int:
         if client is not None:
             client.close()
     npz = save_npz(res, out_dir / "sweep.npz")
-    png = plot_map(res, out_dir / "sweep.png", angle_unit=args.angle_unit if args.angle_unit != "rad" else "deg",
-                   length_unit=args.length_unit, title=f"{arm.name}: {spec.mode} sweep, {spec.npose} poses x "
-                                                         f"{len(spec.payload_masses)} payloads")
+    angle_shown, length_shown = shown_units(args)
+    png = plot_map(res, out_dir / "sweep.png", angle_unit=angle_shown, length_unit=length_shown,
+                   title=f"{arm.name}: {spec.mode} sweep, {sweep_size(spec.npose, len(spec.payload_masses))}")
     checks = []
     if args.verify:
         checks = verify(res, arm, model, args.verify, duration=args.duration, timestep=args.timestep,
@@ -291,16 +294,27 @@ def cmd_sweep(args) -> int:
     return EXIT_OK if passed else EXIT_FAIL
 
 
+def shown_units(args) -> tuple[str, str]:
+    """(angle, length) unit of the map's axes and the table's q: --angle-unit (rad shown as deg) and
+    --length-unit. One choice for both, so that the table's poses read off the map."""
+    return ("deg" if args.angle_unit == "rad" else args.angle_unit), args.length_unit
+
+
 def _table(res, worst, checks, args, npz, png, over) -> str:
-    A = units.ANGLE[args.angle_unit]
-    L = units.LENGTH[args.length_unit]
+    from eqcheck.report import words
+    from eqcheck.report.plots import sweep_size
+
+    angle_shown, length_shown = shown_units(args)
+    A = units.ANGLE[angle_shown]
+    L = units.LENGTH[length_shown]
 
     def qfmt(q):
         return "[" + ", ".join(f"{x / (L if k == 'prismatic' else A):.4g}" for x, k in zip(q, res.joint_kinds)) + "]"
 
     spec = res.spec
-    lines = [f"{spec.mode} sweep of {spec.npose} poses x {len(spec.payload_masses)} payloads "
-             f"({res.method}, {res.seconds:.3g} s); q in {args.angle_unit} / {args.length_unit}, torques in N m / N",
+    lines = [f"{spec.mode} sweep of {sweep_size(spec.npose, len(spec.payload_masses))} "
+             f"({res.method}, {res.seconds:.3g} s); q in {angle_shown} / {length_shown} (as on the map's axes), "
+             "torques in N m / N",
              f"{'joint':12s} {'worst |tau|':>12s} {'capacity':>10s} {'headroom':>10s} {'use':>7s}  pose q, payload"]
     for w in worst:
         cap = "unrated" if w["capacity"] is None else f"{w['capacity']:.4g}"
@@ -313,7 +327,7 @@ def _table(res, worst, checks, args, npz, png, over) -> str:
     if checks:
         lines.append(f"verification of the {len(checks)} worst poses in MuJoCo ({res.method} torques as claimed):")
         for c in checks:
-            verdict = "held" if c.held else "FAILED"
+            verdict = words.verdict(c.held)
             lines.append(f"  {c.name:8s} q = {qfmt(c.q)}, payload {c.payload_mass:g} kg: {verdict}, "
                          f"max drift {c.max_drift:.3g} ({c.stability})")
             for r in c.reasons:

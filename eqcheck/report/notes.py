@@ -13,6 +13,9 @@ Format::
     gravity_factor = 1000              # optional: the source's gravity-bearing figures are this many
                                        # times N*<length> (mixed rows: stated = factor * gravity + loads)
     report_S = true                    # optional: show what the seed report's S would give per case
+    case_word = "problem"              # optional: what the document calls a case (default "case")
+    checked_by = "tests/test_report.py"  # optional: the document is committed and this test regenerates
+                                       # and compares it (the document says so; default: a user's report)
     [[section]]                        # optional closing sections (before the method notes)
     title = "..."
     text = '''markdown'''
@@ -63,11 +66,13 @@ class Notes:
     source: str = ""
     gravity_factor: float = 1.0
     report_S: bool = False
+    case_word: str = ""
+    checked_by: str = ""
     sections: tuple[tuple[str, str], ...] = ()
     cases: dict = field(default_factory=dict)
 
 
-NOTE_KEYS = {"title", "intro", "source", "gravity_factor", "section", "case", "report_S"}
+NOTE_KEYS = {"title", "intro", "source", "gravity_factor", "section", "case", "report_S", "case_word", "checked_by"}
 CASE_NOTE_KEYS = {"stated", "unit", "divide", "reading", "loads", "summary", "explain"}
 READINGS = ("gravity", "force", "mixed")
 
@@ -121,9 +126,16 @@ def load_notes(path) -> Notes:
     gf = d.get("gravity_factor", 1.0)
     if not isinstance(gf, (int, float)) or not gf > 0:
         raise InputError(file, "gravity_factor", f"must be a positive number, got {gf!r}")
-    return Notes(path=file, title=str(d.get("title", "")), intro=str(d.get("intro", "")),
-                 source=str(d.get("source", "")), gravity_factor=float(gf), report_S=bool(d.get("report_S", False)),
-                 sections=tuple(sections), cases=cases)
+    words = {}
+    for k in ("title", "intro", "source", "case_word", "checked_by"):
+        v = d.get(k, "")
+        if not isinstance(v, str):
+            raise InputError(file, k, f"must be a string, got {v!r}")
+        words[k] = v.strip() if k in ("case_word", "checked_by") else v
+    if words["case_word"] and not words["case_word"].replace(" ", "").isalpha():
+        raise InputError(file, "case_word", f"must be a word (letters), got {words['case_word']!r}")
+    return Notes(path=file, gravity_factor=float(gf), report_S=bool(d.get("report_S", False)),
+                 sections=tuple(sections), cases=cases, **words)
 
 
 def parse_number(s: str):

@@ -8,6 +8,8 @@ from eqcheck.analysis.singularity import analyse
 from eqcheck.models.arm import PRISMATIC
 from eqcheck.models.scenario import Scenario
 
+from . import words
+
 
 def _fmt(x: float, digits: int = 6) -> str:
     if x is None or not np.isfinite(x):
@@ -60,7 +62,7 @@ def case_table(sc: Scenario, results) -> str:
     for r in results:
         arm = r.arm
         v = r.analytic.verdict
-        verdict = "PASS" if r.passed else "FAIL"
+        verdict = words.verdict(r.passed)
         lines.append("")
         lines.append(f"{verdict}  {r.case.name}   q = {_vec(display_q(sc, arm, r.case.q))} {q_units(sc, arm)}"
                      f"   {r.stability.kind}")
@@ -76,7 +78,7 @@ def case_table(sc: Scenario, results) -> str:
         if r.claimed is not None:
             c = r.claimed.verdict
             err = [a - b for a, b in zip(r.claimed.tau, r.tau_eq)]
-            ok = "holds" if c.passed else "does NOT hold"
+            ok = words.claim_in_mujoco(c.passed)
             lines.append(f"  claimed      {_vec(display_tau(sc, arm, r.claimed.tau))} {ok}: off by "
                          f"{_vec(display_tau(sc, arm, err), 4)}; max drift {_fmt(c.max_drift, 3)}")
         elif r.case.tau_claimed is None:
@@ -85,8 +87,7 @@ def case_table(sc: Scenario, results) -> str:
             lines.append(f"  log          {r.log}")
     lines.append("")
     claimed = [r for r in results if r.claimed is not None]
-    lines.append(f"{npass}/{len(results)} analytic cases pass"
-                 + (f"; {sum(r.claimed.passed for r in claimed)}/{len(claimed)} claimed torques hold" if claimed else ""))
+    lines.append(words.tally([r.passed for r in results], [r.claimed.passed for r in claimed]))
     return "\n".join(lines)
 
 

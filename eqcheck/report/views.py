@@ -101,7 +101,8 @@ class CaseView:
     point (rows [angular; linear], linear in display length per rad); d12 dict of joint 1 - joint 2
     differences of ours, grav, load, implied_load; drift, drift_claimed (rad|m, judged horizon;
     drift_s, drift_claimed_s: as printed, round-off shown as a bound - use these in templates),
-    horizon, duration, tolerance, resolution (display torque), growth (1/s), stability.
+    horizon, horizon_claimed (s: the judged time of each run), duration, tolerance, resolution (display torque),
+    growth (1/s), stability.
     """
 
     name: str
@@ -149,6 +150,7 @@ class CaseView:
     drift_claimed_s: str
     implied_claimed: list | None
     horizon: float | None
+    horizon_claimed: float | None
     duration: float
     tolerance: float
     resolution: list | None
@@ -285,7 +287,8 @@ def case_view(sc: Scenario, r, notes: Notes | None) -> CaseView:
         drift_s=fdrift(None if v is None else v.max_drift, case.tolerance),
         drift_claimed_s=fdrift(None if cl is None else cl.max_drift, case.tolerance),
         implied_claimed=None if cl is None else disp_tau(cl.implied_error, pri, L),
-        horizon=None if v is None else v.horizon, duration=case.duration, tolerance=case.tolerance,
+        horizon=None if v is None else v.horizon, horizon_claimed=None if cl is None else cl.horizon,
+        duration=case.duration, tolerance=case.tolerance,
         resolution=None if v is None else disp_tau(v.resolution, pri, L),
         growth=float(r.stability.growth_rate), stability=r.stability.kind, passed=bool(r.passed),
         claimed_passed=None if cl is None else bool(cl.passed), mujoco_rel=float(r.mujoco_difference),

@@ -81,7 +81,7 @@ class ReportOutput:
 
 def write_report(entries: list[Entry], out_dir, *, name: str = "report.md", render: bool = True, plots: bool = True,
                  backends=None, width: int = 480, height: int = 360, command: str = "", json_path=None,
-                 title: str | None = None) -> ReportOutput:
+                 title: str | None = None, versions: str = "") -> ReportOutput:
     """Write the Markdown report and its images into ``out_dir`` (images in ``out_dir/img``).
 
     ``render``: pictures of the poses through MuJoCo's offscreen renderer (`eqcheck.report.render`); when no
@@ -118,7 +118,7 @@ def write_report(entries: list[Entry], out_dir, *, name: str = "report.md", rend
         else:
             figures.status[key] = why
     figures.summary = outcome.message
-    text = build_markdown(entries, figures=figures, command=command, title=title)
+    text = build_markdown(entries, figures=figures, command=command, title=title, versions=versions)
     md = out_dir / name
     tmp = md.with_name(md.name + ".partial")
     tmp.write_text(text)
