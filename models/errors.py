@@ -22,6 +22,22 @@ class InputError(EqcheckError, ValueError):
         super().__init__(f"{where}{message}")
 
 
+class OutputError(EqcheckError, OSError):
+    """An output that cannot be written: ``str(err)`` is one line ``PATH: what went wrong``.
+
+    An `OSError` (``errno`` kept when the system gave one), so callers catching OS errors
+    catch it too; the CLI prints the line and exits with status 2, as for bad input.
+    """
+
+    def __init__(self, path, message: str, errno: int | None = None):
+        super().__init__(errno, message, str(path))
+        self.path = str(path)
+        self.message = message
+
+    def __str__(self) -> str:
+        return f"{self.path}: {self.message}"
+
+
 def fmt(value) -> str:
     """A short, readable rendering of an offending value for messages."""
     text = repr(value)
