@@ -98,15 +98,18 @@ def build_model(arm: ArmModel, *, timestep: float = 0.001) -> mujoco.MjModel:
 
 
 def write_mjcf(arm: ArmModel, path: str | Path, *, timestep: float = 0.001) -> Path:
-    """Write the MJCF XML of the arm to ``path`` (atomically) and return it."""
+    """Write the MJCF XML of the arm to ``path`` (atomically) and return it.
+
+    Raises `eqcheck.models.errors.OutputError` when ``path`` cannot be written (a
+    directory, a missing or read-only folder, a full disk); nothing is left behind.
+    """
+    from eqcheck.models.outfile import check_output_file, write_atomic
+
+    check_output_file(path)  # before the build: a bad path is reported first
     spec = build_spec(arm, timestep=timestep)
     spec.compile()
     xml = _restore_precision(spec.to_xml(), arm)
-    out = Path(path)
-    tmp = out.with_name(out.name + ".partial")
-    tmp.write_text(xml)
-    tmp.replace(out)
-    return out
+    return write_atomic(path, xml)
 
 
 def _num(values) -> str:

@@ -36,15 +36,14 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from eqcheck.models.errors import InputError, fmt
+from eqcheck.models.errors import InputError, OutputError, fmt
+from eqcheck.models.outfile import atomic_output, check_output_dir, make_output_dir
 from eqcheck.models.simscape_m import DataFile, Entry, parse_datafile, read_text
 from eqcheck.models.simscape_xml import ImportXml, read_import_xml
 from eqcheck.models.transforms import axis_angle_to_mat, inertia_matrix, inertia_problem, rot_to_rotvec
@@ -912,14 +911,6 @@ def _scenario_text(toml_name: str, imp: SimscapeImport, names: tuple[str, ...], 
     return "\n".join(out) + "\n"
 
 
-def _write_atomic(path: Path, text: str) -> Path:
-    """Write to a temporary name in the same folder; the caller renames it into place."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
-    with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-        fh.write(text)
-    return Path(tmp)
-
-
 def write_import(datafile: str | Path, *, xml=None, out_toml: str | Path, gravity=None) -> ImportReport:
     """Import a Simscape Multibody export: write ``out_toml`` and ``<stem>.scenario.toml`` beside it.
 
@@ -935,15 +926,20 @@ def write_import(datafile: str | Path, *, xml=None, out_toml: str | Path, gravit
     out = Path(out_toml)
     if out.suffix.lower() != ".toml":
         raise InputError(str(out), "", "the output CAD parameter file must end in .toml")
+    scen = out.with_name(out.stem + ".scenario.toml")
+    check_output_dir(out.parent)
+    for p in (out, scen):
+        if p.is_dir():
+            raise OutputError(p, "is a directory; give a file name")
     imp = read_simscape(datafile, xml=xml, gravity=gravity)
     cad, written = _cad_text(imp)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    scen = out.with_name(out.stem + ".scenario.toml")
-    tmp_cad = _write_atomic(out, cad)
-    tmp_scen = None
-    try:
+    make_output_dir(out.parent)
+    # both files are complete before either appears; the CAD file (validated first) is put in place first
+    with atomic_output(scen, "w", newline="\n") as f_scen, atomic_output(out, "w", newline="\n") as f_cad:
+        f_cad.write(cad)
+        f_cad.flush()
         try:
-            arm = read_cad(tmp_cad)
+            arm = read_cad(f_cad.name)  # the temporary file, by name
         except InputError as e:  # a bug here, or data beyond what the importer checks
             raise InputError(imp.datafile, "", f"the imported model does not pass the CAD checks: {e.field}: "
                                                f"{e.message}") from None
@@ -954,15 +950,7 @@ def write_import(datafile: str | Path, *, xml=None, out_toml: str | Path, gravit
         xml_q = None
         if imp.xml_positions is not None:
             xml_q = [imp.xml_positions[by_name[n].conn.id] for n in names]
-        tmp_scen = _write_atomic(scen, _scenario_text(out.name, imp, names, export_q, xml_q))
-        os.replace(tmp_cad, out)
-        tmp_cad = None
-        os.replace(tmp_scen, scen)
-        tmp_scen = None
-    finally:
-        for t in (tmp_cad, tmp_scen):
-            if t is not None and Path(t).exists():
-                Path(t).unlink()
+        f_scen.write(_scenario_text(out.name, imp, names, export_q, xml_q))
     joints = tuple(
         ImportedJoint(
             name=n, kind=by_name[n].conn.kind, parent=parents[n][0], child=parents[n][1],

@@ -109,7 +109,7 @@ def verify(result: SweepResult, arm: ArmModel, model_path, k: int = 5, *, durati
 # the map as data and as a picture
 # --------------------------------------------------------------------------------------
 def save_npz(result: SweepResult, path, **extra) -> Path:
-    """The headroom map as a compressed .npz of named SI arrays (see the CLI help)."""
+    """The headroom map as a compressed .npz of named SI arrays (see the CLI help), written atomically."""
     path = Path(path)
     spec = result.spec
     worst = result.worst()
@@ -134,5 +134,9 @@ def save_npz(result: SweepResult, path, **extra) -> Path:
     for a in spec.axes:
         arrays[f"axis_{a.joint}"] = a.values() if spec.mode == "grid" else np.array([a.start, a.stop])
     arrays.update(extra)
-    np.savez_compressed(path, **arrays)
-    return path
+    from eqcheck.models.outfile import atomic_output
+
+    out = atomic_output(path, "wb")
+    with out as f:
+        np.savez_compressed(f, **arrays)
+    return out.path

@@ -45,6 +45,35 @@ def new_figure(width: int, height: int, *, dpi: int = 100):
     return fig
 
 
+def save_figure(fig, path, *, dpi: int, palette: int | None = None) -> Path:
+    """Write ``fig`` to ``path`` atomically, in the format of its suffix (png, pdf, svg).
+
+    ``palette``: quantise a PNG to that many colours (flat-colour figures shrink to a
+    fraction); the file appears only when complete (`eqcheck.models.outfile`).
+    """
+    import io
+
+    from eqcheck.models.outfile import check_output_file, write_atomic
+
+    path = check_output_file(path)
+    fmt = path.suffix.lower().lstrip(".") or "png"
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=dpi, format=fmt)
+    data = buf.getvalue()
+    if palette and fmt == "png":
+        try:
+            from PIL import Image
+
+            im = Image.open(io.BytesIO(data)).convert("RGB")
+            small = io.BytesIO()
+            im.quantize(colors=palette, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(
+                small, format="PNG", optimize=True)
+            data = small.getvalue()
+        except Exception:  # no Pillow, or it failed: keep the full-colour PNG
+            pass
+    return write_atomic(path, data)
+
+
 def joint_unit(kind: str) -> str:
     """The unit of a joint's q and drift: 'm' (prismatic) or 'rad' (revolute)."""
     return "m" if kind == PRISMATIC else "rad"
@@ -214,9 +243,7 @@ def plot_drift(log: Log, output, *, cases=None, size: tuple[int, int] | None = N
     ``size``: (width, height) in pixels, default `default_size`. Returns the path.
     """
     fig = drift_figure(log, cases=cases, size=size, dpi=dpi)
-    out = Path(output)
-    fig.savefig(out, dpi=dpi)
-    return out
+    return save_figure(fig, output, dpi=dpi)
 
 
 # -- sweep headroom map ---------------------------------------------------------------
@@ -340,9 +367,8 @@ def map_figure(result, *, angle_unit: str = "deg", length_unit: str = "m", title
 
 def plot_map(result, path, *, angle_unit: str = "deg", length_unit: str = "m", title: str = "") -> Path:
     """Write `map_figure` to ``path`` (PNG). Returns the path."""
-    path = Path(path)
-    map_figure(result, angle_unit=angle_unit, length_unit=length_unit, title=title).savefig(path, dpi=110)
-    return path
+    return save_figure(map_figure(result, angle_unit=angle_unit, length_unit=length_unit, title=title), path,
+                       dpi=110)
 
 
 # -- one case of a report ---------------------------------------------------------------
@@ -374,12 +400,4 @@ def drift_plot(result, out: Path, *, title: str = "", width: int = 480, height: 
     draw_panel(fig.add_subplot(1, 1, 1), result_panel(result, title=title), legend="below", fontsize=6.5)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=dpi)
-    try:  # a palette PNG is a fraction of the size
-        from PIL import Image
-
-        im = Image.open(out).convert("RGB")
-        im.quantize(colors=64, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(out, optimize=True)
-    except Exception:
-        pass
-    return out
+    return save_figure(fig, out, dpi=dpi, palette=64)  # a palette PNG is a fraction of the size

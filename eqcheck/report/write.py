@@ -87,47 +87,53 @@ def write_report(entries: list[Entry], out_dir, *, name: str = "report.md", rend
     ``render``: pictures of the poses through MuJoCo's offscreen renderer (`eqcheck.report.render`); when no
     GL backend works the report says so per case and keeps everything else. ``plots``: drift
     plots (matplotlib). ``backends``: MUJOCO_GL values to try (default EGL, then OSMesa).
+    The files appear only when all are written (the Markdown after its images); on any failure
+    ``out_dir`` keeps what it had, and an OS error is an `eqcheck.models.errors.OutputError`.
     """
+    from eqcheck.models.outfile import atomic_output, check_output_dir, check_output_file, staged_tree
     from eqcheck.report import render as rmod
 
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    figures = Figures()
-    images = []
-    if plots:
-        for e in entries:
-            for r in e.results:
-                if r.analytic is None:
-                    continue
-                key = case_key(e.scenario, r.case.name)
-                p = drift_plot(r, out_dir / IMG_DIR / f"{key}-drift.png", width=width, height=height)
-                figures.drift[key] = f"{IMG_DIR}/{p.name}"
-                images.append(p)
-    jobs, rel = pose_jobs(entries, out_dir)
-    if render:
-        outcome = rmod.render_poses(jobs, width=width, height=height,
-                                    backends=rmod.BACKENDS if backends is None else tuple(backends))
-    else:
-        outcome = rmod.RenderOutcome()
-    for job in jobs:
-        key = next(k for k, v in rel.items() if out_dir / v == Path(job.out))
-        why = outcome.reason(job.out)
-        if why is None:
-            figures.pose[key] = rel[key]
-            images.append(Path(job.out))
+    out_dir = check_output_dir(out_dir)
+    jp = check_output_file(json_path) if json_path else None
+    # everything is written into a hidden staging directory inside out_dir and moved into place at the end, the
+    # Markdown last: a failure (full disk, signal) leaves out_dir as it was, and never a document without images
+    tree = staged_tree(out_dir, last=(name,), label=name)
+    with tree as stage:
+        figures = Figures()
+        staged = []
+        if plots:
+            for e in entries:
+                for r in e.results:
+                    if r.analytic is None:
+                        continue
+                    key = case_key(e.scenario, r.case.name)
+                    p = drift_plot(r, stage / IMG_DIR / f"{key}-drift.png", width=width, height=height)
+                    figures.drift[key] = f"{IMG_DIR}/{p.name}"
+                    staged.append(p)
+        jobs, rel = pose_jobs(entries, stage)
+        if render:
+            outcome = rmod.render_poses(jobs, width=width, height=height,
+                                        backends=rmod.BACKENDS if backends is None else tuple(backends))
         else:
-            figures.status[key] = why
-    figures.summary = outcome.message
-    text = build_markdown(entries, figures=figures, command=command, title=title, versions=versions)
+            outcome = rmod.RenderOutcome()
+        for job in jobs:
+            key = next(k for k, v in rel.items() if stage / v == Path(job.out))
+            why = outcome.reason(job.out)
+            if why is None:
+                figures.pose[key] = rel[key]
+                staged.append(Path(job.out))
+            else:
+                figures.status[key] = why
+        figures.summary = outcome.message
+        text = build_markdown(entries, figures=figures, command=command, title=title, versions=versions)
+        with atomic_output(stage / name, "w", newline="\n") as f:
+            f.write(text)
+        if jp is not None:
+            doc = {"cases": [r.to_json() for e in entries for r in e.results]}
+            with atomic_output(jp, "w", newline="\n") as f:
+                f.write(json.dumps(doc, indent=1, allow_nan=False))
     md = out_dir / name
-    tmp = md.with_name(md.name + ".partial")
-    tmp.write_text(text)
-    tmp.replace(md)
-    jp = None
-    if json_path:
-        jp = Path(json_path)
-        doc = {"cases": [r.to_json() for e in entries for r in e.results]}
-        jp.write_text(json.dumps(doc, indent=1, allow_nan=False))
+    images = [out_dir / p.relative_to(stage) for p in staged]
     return ReportOutput(md, images, outcome.message, jp)
 
 

@@ -6,13 +6,13 @@ import datetime as _dt
 import functools
 import hashlib
 import json
-import os
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import mujoco
 import numpy as np
 from eqcheck.analysis import drift_log as L
+from eqcheck.models.outfile import atomic_output, make_output_dir
 
 from .batch_writer import batch_writer_class
 from .messages import CaseContext, case_kinematics, run_messages
@@ -78,21 +78,17 @@ def write_log(results, *, scenario, log_dir, decimate=AUTO, claimed: bool = True
     drift message, and the verdict figures in the metadata, are over every simulated
     step whatever is logged. ``claimed``: also log the trajectories of the claimed
     torques (under ``/<case>/claimed/...``). The file appears under its final name
-    only when complete: it is written as ``.<name>.partial`` in ``log_dir`` and
-    renamed; on any exception the partial file is removed and the exception re-raised.
+    only when complete, and never replaces another log: it is written as a hidden
+    ``.<stem>.<random>.mcap.partial`` in ``log_dir`` and linked to ``name`` or, when that is
+    taken (even by a concurrent run), ``<stem>-2.mcap``, ``-3``, ... On any exception
+    the partial file is removed and the exception re-raised; a failed write (full
+    disk, unusable ``log_dir``) is an `eqcheck.models.errors.OutputError`.
     """
     from mcap.writer import LIBRARY_IDENTIFIER, CompressionType
 
     decimate = check_decimate(decimate)
-    log_dir = Path(log_dir)
-    log_dir.mkdir(parents=True, exist_ok=True)
-    fname = name or log_name(scenario)
-    final = log_dir / fname
-    k = 1
-    while final.exists():
-        k += 1
-        final = log_dir / f"{Path(fname).stem}-{k}.mcap"
-    partial = log_dir / f".{final.name}.partial"
+    log_dir = make_output_dir(log_dir)
+    out = atomic_output(log_dir / (name or log_name(scenario)), "wb", exclusive=True)
 
     scenario_path = Path(scenario.path)
     hashes: dict = {}
@@ -112,8 +108,7 @@ def write_log(results, *, scenario, log_dir, decimate=AUTO, claimed: bool = True
         "null_means": "a non-finite number (NaN or Infinity) in a message or metadata value",
     }
 
-    f = open(partial, "wb")
-    try:
+    with out as f:  # never replaces a log: a taken name becomes <stem>-2.mcap, -3, ...
         w = batch_writer_class()(f, chunk_size=chunk_size, compression=CompressionType.ZSTD, enable_crcs=True,
                                  enable_data_crcs=True)
         w.start(profile="", library=f"eqcheck {run_meta['eqcheck_version']}; {LIBRARY_IDENTIFIER}")
@@ -189,18 +184,7 @@ def write_log(results, *, scenario, log_dir, decimate=AUTO, claimed: bool = True
             w.add_messages(np.concatenate(ev_ch)[order], t_all[order], np.concatenate(ev_seq)[order],
                            [ev_data[k] for k in order.tolist()])
         w.finish()
-        f.flush()
-        os.fsync(f.fileno())
-        f.close()
-        os.replace(partial, final)
-    except BaseException:
-        f.close()
-        try:
-            partial.unlink()
-        except OSError:
-            pass
-        raise
-    return final
+    return out.path
 
 
 @functools.lru_cache(maxsize=None)
