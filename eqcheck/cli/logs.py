@@ -169,8 +169,9 @@ def cmd_plot(args) -> int:
     out = Path(args.output)
     if out.suffix.lower() not in (".png", ".pdf", ".svg"):
         raise InputError(str(out), "-o", "the plot file must end in .png, .pdf or .svg")
-    if not out.parent.is_dir():
-        raise InputError(str(out), "-o", f"directory {out.parent} does not exist")
+    from eqcheck.models.outfile import check_output_file
+
+    check_output_file(out)
     path = plot_drift(log, out, cases=cases, size=size, dpi=args.dpi)
     print(f"wrote {path}: drift of {len(cases)} case(s)")
     return EXIT_OK

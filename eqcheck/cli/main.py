@@ -2,9 +2,13 @@
 
 Exit status: 0 when every analytic case passes (or the command succeeded),
 1 when a check fails, 2 on bad input (one line on stderr naming file, field and
-value; no traceback), 141 when the reader of stdout went away (``eqcheck ... | head``:
-the output was cut short, so no verdict was delivered; 141 = 128 + SIGPIPE is what a
-shell reports for any Unix tool stopped that way, e.g. ``yes | head -1``), 130 on Ctrl-C.
+value; no traceback) or an output that cannot be written (one line naming it:
+a missing or read-only directory, a directory named as a file, a full disk),
+141 when the reader of stdout went away (``eqcheck ... | head``: the output was
+cut short, so no verdict was delivered; 141 = 128 + SIGPIPE is what a shell
+reports for any Unix tool stopped that way, e.g. ``yes | head -1``), 130 on
+SIGINT (Ctrl-C) and 143 on SIGTERM (one line; every output is atomic, so nothing
+half-written is left).
 """
 
 from __future__ import annotations
@@ -15,10 +19,11 @@ import os
 import sys
 from pathlib import Path
 
-from eqcheck.models.errors import InputError
+from eqcheck.models.errors import InputError, OutputError
 
 EXIT_OK, EXIT_FAIL, EXIT_INPUT = 0, 1, 2
 EXIT_PIPE = 141  # 128 + SIGPIPE: stdout's reader closed the pipe
+EXIT_SIGINT, EXIT_SIGTERM = 128 + 2, 128 + 15  # the shell's convention for a process ended by a signal
 
 
 class UsageError(InputError):
@@ -82,6 +87,10 @@ def cmd_run(args) -> int:
 
     overrides = {"duration": args.duration, "timestep": args.timestep, "tolerance": args.tolerance}
     scenarios = _load(args.scenario, overrides)
+    if not args.no_log:
+        from eqcheck.models.outfile import check_output_dir
+
+        check_output_dir(args.log_dir)  # before the simulation, not after it
     out = {"cases": []}
     failed = False
     tables = []
@@ -217,12 +226,36 @@ def _closed_pipe() -> int:
     return EXIT_PIPE
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like SIGINT's KeyboardInterrupt so that every cleanup runs."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
+def _os_error_line(e: OSError) -> str:
+    """One line for an OS error on a file the user named (input or output): ``PATH: reason``."""
+    from eqcheck.models.outfile import reason
+
+    where = f"{e.filename}: " if getattr(e, "filename", None) else ""
+    return where + reason(e)
+
+
 def main(argv=None) -> int:
+    """Run one command. Exit status 0/1 as the command says, 2 on bad input or an output that cannot be
+    written (one line on stderr), 130 on SIGINT and 143 on SIGTERM (one line; nothing half-written is left)."""
+    import signal
+    import threading
+
     parser = build_parser()
     try:
         args = parser.parse_args(argv)  # --help and --version print here
     except BrokenPipeError:
         return _closed_pipe()
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         _check_numbers(args)
         status = args.func(args)
@@ -230,12 +263,21 @@ def main(argv=None) -> int:
         return status
     except BrokenPipeError:
         return _closed_pipe()
-    except InputError as e:
+    except (InputError, OutputError) as e:
         print(f"eqcheck {args.command}: error: {e}", file=sys.stderr)
         return EXIT_INPUT
+    except OSError as e:
+        print(f"eqcheck {args.command}: error: {_os_error_line(e)}", file=sys.stderr)
+        return EXIT_INPUT
+    except Terminated:
+        print(f"eqcheck {args.command}: terminated (SIGTERM); nothing half-written was left", file=sys.stderr)
+        return EXIT_SIGTERM
     except KeyboardInterrupt:
-        print("eqcheck: interrupted", file=sys.stderr)
-        return 130
+        print(f"eqcheck {args.command}: interrupted; nothing half-written was left", file=sys.stderr)
+        return EXIT_SIGINT
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

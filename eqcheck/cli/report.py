@@ -74,6 +74,11 @@ def cmd_report(args) -> int:
     if "/" in args.name or not args.name:
         raise UsageError(f"--name: a file name, not a path, got {args.name!r}")
     width, height = _size(args.size)
+    from eqcheck.models.outfile import check_output_dir, check_output_file
+
+    check_output_dir(args.output)  # before the check runs, not after it
+    if args.json:
+        check_output_file(args.json)
     overrides = {"duration": args.duration, "timestep": args.timestep, "tolerance": args.tolerance}
     paths = _scenarios(args.scenario)
     scenarios = _load(args.scenario, overrides)

@@ -242,9 +242,9 @@ def cmd_sweep(args) -> int:
         ld = resolve_load(arm, body_or_part=body, point=point, force=(0.0, 0.0, 0.0))
         payload = Payload(ld.body, ld.point, masses, body)
     spec = make_spec(arm, ranges, samples=samples, seed=args.seed, loads=tuple(loads), payload=payload)
-    out_dir = Path(args.output)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    from eqcheck.models.outfile import check_output_dir, make_output_dir
 
+    out_dir = check_output_dir(args.output)  # checked now, created only once there is something to write
     client = _client(args.scheduler)
     update, bar = _progress(spec.npose)
     try:
@@ -255,6 +255,7 @@ def cmd_sweep(args) -> int:
             bar.close()
         if client is not None:
             client.close()
+    make_output_dir(out_dir)
     npz = save_npz(res, out_dir / "sweep.npz")
     angle_shown, length_shown = shown_units(args)
     png = plot_map(res, out_dir / "sweep.png", angle_unit=angle_shown, length_unit=length_shown,
