@@ -25,6 +25,7 @@ from eqcheck.analysis.wrench import Load, LoadBatch, resolve_load
 from eqcheck.models.arm import ArmModel
 from eqcheck.models.errors import InputError, fmt_bytes, fmt_count
 from eqcheck.models.scenario import MAX_STEPS, CaseSpec, Scenario
+from eqcheck.sim import mujoco_warnings
 from eqcheck.sim.model import CheckModel, prepare
 from eqcheck.analysis.linear import Response, Stability, linear_response, linear_responses
 from eqcheck.sim.verdict import Verdict, horizon_and_resolution, judge
@@ -535,18 +536,30 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
         key = (id(it.cm.model), nstep, it.case.timestep)
         groups.setdefault(key, []).append(k)
     states: dict[int, np.ndarray] = {}
-    for (_, nstep, _), ks in groups.items():
+    breaks: dict[int, mujoco_warnings.Stop] = {}  # job: where MuJoCo stopped simulating it as asked
+    warned: dict[int, list[str]] = {}  # case: notes on MuJoCo's warnings, once each
+    for (_, nstep, h), ks in groups.items():
         models = [items[jobs[k][0]].model for k in ks]
         q0s = [items[jobs[k][0]].cm.names.qpos(items[jobs[k][0]].case.q) for k in ks]
         xf = [items[jobs[k][0]].xfrc for k in ks]
         cs = [ctrls[k] for k in ks]
+        m0 = items[jobs[ks[0]][0]].model
+        names = [mujoco.mj_id2name(m0, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"#{a}" for a in range(m0.nu)]
         if use_rollout:
-            out = simulate_batch(models, q0s, cs, xf, nstep, nthread=nthread)
+            with mujoco_warnings.captured() as messages:  # not on stderr, not into ./MUJOCO_LOG.TXT
+                out = simulate_batch(models, q0s, cs, xf, nstep, nthread=nthread)
             for k, s in zip(ks, out):
                 states[k] = s
+            stops, rest = mujoco_warnings.find_stops({k: states[k] for k in ks}, {k: ctrls[k] for k in ks}, h,
+                                                     messages, actuator_names=names)
+            _note_stops(ks, jobs, h, stops, rest, breaks, warned)
         else:
             for k, m, q0, c, x in zip(ks, models, q0s, cs, xf):
-                states[k] = simulate_steps(m, q0, c, x, nstep)
+                with mujoco_warnings.captured() as messages:
+                    states[k] = simulate_steps(m, q0, c, x, nstep)
+                stops, rest = mujoco_warnings.find_stops({k: states[k]}, {k: c}, h, messages, own=True,
+                                                         actuator_names=names)
+                _note_stops([k], jobs, h, stops, rest, breaks, warned)
     runs: dict[tuple[int, str], Run] = {}
     responses = _responses(items)
     horizons: dict[int, tuple] = {}
@@ -554,20 +567,27 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
         it = items[i]
         q0 = np.asarray(it.case.q)
         time, q, qdot = _unpack(it.model, it.cm.names, q0, states[k], it.case.timestep)
+        extra = list(sats[k])
+        if k in breaks:  # what follows MuJoCo's stop is not this case's motion: never let it pass
+            b = breaks[k].step
+            q[b + 1:] = np.nan
+            qdot[b + 1:] = np.nan
+            extra.append(f"MuJoCo stopped simulating the case at t = {b * it.case.timestep:.6g} s "
+                         f"({breaks[k].what}): the run diverged")
         drift = q - q0[None, :]
         effort = np.tile(joint_effort(it.cm, ctrls[k]), (len(time), 1))
         if i not in horizons:
             horizons[i] = horizon_and_resolution(time=time, response=responses[i], tolerance=it.case.tolerance,
                                                  tau_scale=it.tau_scale)
         verdict = judge(time=time, drift=drift, response=responses[i], tolerance=it.case.tolerance,
-                        tau_scale=it.tau_scale, extra_reasons=sats[k], joint_names=it.arm.joint_names,
+                        tau_scale=it.tau_scale, extra_reasons=extra, joint_names=it.arm.joint_names,
                         horizon=horizons[i])
         runs[(i, label)] = Run(label, tuple(map(float, tau)), tuple(map(float, ctrls[k])), time, q, qdot, effort,
                                drift, verdict, tuple(sats[k]))
     results = []
     for i, it in enumerate(items):
         diff = mujoco_difference(it)
-        notes = list(it.notes)
+        notes = list(it.notes) + warned.get(i, [])
         if diff > MUJOCO_AGREEMENT and np.max(np.abs(it.tau_eq - it.tau_mujoco)) > 1e-12:
             notes.append(f"analytic tau_eq differs from MuJoCo's inverse dynamics by {diff:.3g} (relative): "
                          "the model description and the simulated model disagree")
@@ -578,6 +598,23 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
                          "cannot hold a wrong torque")
         results.append(_result(it, responses[i].stability, runs[(i, "analytic")], runs.get((i, "claimed")), notes))
     return results
+
+
+def _note_stops(ks, jobs, timestep, stops, rest, breaks, warned) -> None:
+    """Record MuJoCo's stops (`mujoco_warnings.find_stops`) per run and its warnings once per case."""
+    for k, stop in stops.items():
+        breaks[k] = stop
+        i, label = jobs[k][0], jobs[k][1]
+        note = (f"MuJoCo warned in the {label} run at t = {stop.step * timestep:.6g} s: {stop.what}; it stopped "
+                "simulating the case as asked there (reset the state, skipped steps or zeroed the controls), so "
+                "the run counts as diverged")
+        if note not in warned.setdefault(i, []):
+            warned[i].append(note)
+    for i in dict.fromkeys(jobs[k][0] for k in ks):
+        for m in rest:
+            note = f"MuJoCo warned while simulating this case (with the others of its batch): {m}"
+            if note not in warned.setdefault(i, []):
+                warned[i].append(note)
 
 
 def _responses(items: list[_Prepared]) -> dict[int, Response]:
