@@ -16,7 +16,8 @@ import numpy as np
 
 from eqcheck.models.arm import PRISMATIC, REVOLUTE, ArmModel, Body, Geometry, Joint, Motor, PartFrame
 from eqcheck.models.errors import InputError
-from eqcheck.models.transforms import quat_to_mat
+from eqcheck.models.mjcf_assets import drop_missing_assets
+from eqcheck.models.transforms import axis_angle_to_mat, mat_to_quat, quat_to_mat
 
 VISUAL_CLASS = "visual"
 _GEOM = {
@@ -203,34 +204,106 @@ def _add_geom(spec, body, g: Geometry, name: str) -> None:
 # -- MJCF input -----------------------------------------------------------------------
 
 
-def arm_from_mjmodel(model: mujoco.MjModel, *, source: str = "") -> ArmModel:
+def _name(model: mujoco.MjModel, kind, i: int, prefix: str) -> str:
+    n = mujoco.mj_id2name(model, kind, i)
+    return n if n else f"{prefix}{i}"
+
+
+def refusals(model: mujoco.MjModel, source: str = "") -> None:
+    """Raise `InputError` for what the statics of a tree of one-dof joints cannot represent.
+
+    Ball and free joints; active equality constraints (joint and tendon couplings,
+    connect/weld loop closures); actuators on tendons (they couple joints);
+    flexes; fluid forces that act at rest (``option density``, ``wind``). Each
+    message says what and where; nothing is silently turned into another model.
+    """
+    obj = mujoco.mjtObj
+    for ji in range(model.njnt):
+        jtype = int(model.jnt_type[ji])
+        if jtype not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+            kind = {0: "free", 1: "ball"}.get(jtype, str(jtype))
+            body = _name(model, obj.mjOBJ_BODY, int(model.jnt_bodyid[ji]), "body")
+            raise InputError(source, f"joint {_name(model, obj.mjOBJ_JOINT, ji, 'joint')!r} (body {body!r})",
+                             f"unsupported joint type {kind!r}: only hinge and slide joints are supported "
+                             "(a floating or ball-jointed body has no static holding torque)")
+    kinds = {int(mujoco.mjtEq.mjEQ_CONNECT): ("connect", obj.mjOBJ_BODY), int(mujoco.mjtEq.mjEQ_WELD): ("weld", obj.mjOBJ_BODY),
+             int(mujoco.mjtEq.mjEQ_JOINT): ("joint", obj.mjOBJ_JOINT), int(mujoco.mjtEq.mjEQ_TENDON): ("tendon", obj.mjOBJ_TENDON)}
+    for k in range(model.neq):
+        if not model.eq_active0[k]:
+            continue
+        kind, o = kinds.get(int(model.eq_type[k]), (str(int(model.eq_type[k])), None))
+        between = ""
+        if o is not None:
+            ids = [int(model.eq_obj1id[k]), int(model.eq_obj2id[k])]
+            between = " between " + " and ".join(repr(_name(model, o, i, kind)) for i in ids if i >= 0)
+        what = ("couples joints" if kind in ("joint", "tendon") else "closes a kinematic loop")
+        raise InputError(source, f"equality {_name(model, obj.mjOBJ_EQUALITY, k, 'equality')!r}",
+                         f"{kind} constraint{between} {what}: the statics of a tree of independent joints cannot "
+                         "represent it (remove it, or make it inactive with active=\"false\" to check the open tree)")
+    for a in range(model.nu):
+        if int(model.actuator_trntype[a]) == int(mujoco.mjtTrn.mjTRN_TENDON):
+            tendon = _name(model, obj.mjOBJ_TENDON, int(model.actuator_trnid[a, 0]), "tendon")
+            raise InputError(source, f"actuator {_name(model, obj.mjOBJ_ACTUATOR, a, 'actuator')!r}",
+                             f"drives tendon {tendon!r}, which couples joints: a tendon transmission is not "
+                             "represented (drive the joints directly)")
+    if model.nflex:
+        raise InputError(source, "flex", f"{model.nflex} deformable flex objects: not a rigid-body tree")
+    for key in ("density", "wind"):
+        v = np.atleast_1d(getattr(model.opt, key))
+        if np.any(v != 0):
+            raise InputError(source, f"option {key}", f"{v.tolist()}: fluid forces act at rest (buoyancy, wind) "
+                                                     "and are not part of the statics; set it to 0")
+
+
+def _fold_reference(pos, quat, joints, refs, body: str, source: str):
+    """The body frame at q = 0 from MuJoCo's frame at qpos = qpos0 (the XML geometry), see `arm_from_mjmodel`."""
+    if len(refs) > 1 and any(r != 0.0 for r in refs[1:]):
+        k = next(i for i, r in enumerate(refs) if i > 0 and r != 0.0)
+        raise InputError(source, f"joint {joints[k].name!r} (body {body!r})",
+                         f"reference position ref = {refs[k]!r} on the body's joint number {k + 1}: a reference "
+                         "offset is represented only on a body's first joint (put the joint in a body of its own)")
+    if not refs or refs[0] == 0.0:
+        return pos, quat
+    j, r = joints[0], refs[0]
+    R0 = quat_to_mat(quat)
+    t0 = np.asarray(pos, float)
+    axis = np.asarray(j.axis, float)
+    if j.kind == REVOLUTE:
+        Rj = axis_angle_to_mat(axis, -r)
+        p = np.asarray(j.anchor, float)
+        return tuple(float(x) for x in t0 + R0 @ (p - Rj @ p)), mat_to_quat(R0 @ Rj)
+    return tuple(float(x) for x in t0 - r * (R0 @ axis)), tuple(float(x) for x in quat)
+
+
+def arm_from_mjmodel(model: mujoco.MjModel, *, source: str = "", notes=()) -> ArmModel:
     """Derive the internal description from a compiled MuJoCo model.
 
     Every body below the world becomes a `Body` (same order, same names); hinge
     and slide joints become `Joint`s; joint-transmission actuators become `Motor`s.
-    Free and ball joints are rejected: the statics engine handles serial chains
-    and trees of one-dof joints.
-    """
-    def name_of(kind, i, prefix):
-        n = mujoco.mj_id2name(model, kind, i)
-        return n if n else f"{prefix}{i}"
+    What a tree of one-dof joints cannot represent is refused (`refusals`).
 
+    Joint coordinates are MuJoCo's qpos. MuJoCo's body frames (``body_pos``,
+    ``body_quat``) are the XML geometry, which is the pose qpos = qpos0 (a joint's
+    ``ref``); the `ArmModel`'s are at q = 0, so a body whose first joint has a
+    reference r is placed at its XML frame moved by -r along that joint (a
+    reference on a later joint of a multi-joint body is refused). Gravity is
+    ``option gravity``, or zero when ``<flag gravity="disable"/>``.
+    """
+    refusals(model, source)
+    obj = mujoco.mjtObj
+    notes = list(notes)
     bodies = []
     for bi in range(1, model.nbody):
-        joints = []
+        joints, refs = [], []
+        bname = _name(model, obj.mjOBJ_BODY, bi, "body")
         for k in range(model.body_jntnum[bi]):
             ji = model.body_jntadr[bi] + k
             jtype = int(model.jnt_type[ji])
-            jname = name_of(mujoco.mjtObj.mjOBJ_JOINT, ji, "joint")
-            if jtype not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
-                kind = {0: 'free', 1: 'ball'}.get(jtype, str(jtype))
-                raise InputError(source, f"joint {jname!r}",
-                                 f"unsupported joint type {kind!r}: only hinge and slide joints are supported")
             dof = model.jnt_dofadr[ji]
             rng = tuple(float(x) for x in model.jnt_range[ji]) if model.jnt_limited[ji] else None
             axis = np.asarray(model.jnt_axis[ji], float)
             joints.append(Joint(
-                name=jname,
+                name=_name(model, obj.mjOBJ_JOINT, ji, "joint"),
                 kind=REVOLUTE if jtype == mujoco.mjtJoint.mjJNT_HINGE else PRISMATIC,
                 axis=tuple(axis / np.linalg.norm(axis)),
                 anchor=tuple(float(x) for x in model.jnt_pos[ji]),
@@ -240,18 +313,25 @@ def arm_from_mjmodel(model: mujoco.MjModel, *, source: str = "") -> ArmModel:
                 frictionloss=float(model.dof_frictionloss[dof]),
                 armature=float(model.dof_armature[dof]),
             ))
+            refs.append(float(model.qpos0[model.jnt_qposadr[ji]]))
+        pos, quat = _fold_reference(tuple(float(x) for x in model.body_pos[bi]),
+                                    tuple(float(x) for x in model.body_quat[bi]), joints, refs, bname, source)
+        for j, r in zip(joints, refs):
+            if r != 0.0:
+                notes.append(f"joint {j.name} has reference position {r!r} {j.unit}: its XML geometry is the pose "
+                             f"q = {r!r} (MuJoCo's qpos0), which the statics use")
         rot = quat_to_mat(model.body_iquat[bi])
         inertia = rot @ np.diag(model.body_inertia[bi]) @ rot.T
         sites = tuple(
-            PartFrame(name_of(mujoco.mjtObj.mjOBJ_SITE, si, "site"), tuple(float(x) for x in model.site_pos[si]),
+            PartFrame(_name(model, obj.mjOBJ_SITE, si, "site"), tuple(float(x) for x in model.site_pos[si]),
                       tuple(float(x) for x in model.site_quat[si]))
             for si in range(model.nsite) if model.site_bodyid[si] == bi
         )
         bodies.append(Body(
-            name=name_of(mujoco.mjtObj.mjOBJ_BODY, bi, "body"),
+            name=bname,
             parent=int(model.body_parentid[bi]) - 1,
-            pos=tuple(float(x) for x in model.body_pos[bi]),
-            quat=tuple(float(x) for x in model.body_quat[bi]),
+            pos=pos,
+            quat=quat,
             mass=float(model.body_mass[bi]),
             com=tuple(float(x) for x in model.body_ipos[bi]),
             inertia=tuple(tuple(float(x) for x in row) for row in inertia),
@@ -269,18 +349,25 @@ def arm_from_mjmodel(model: mujoco.MjModel, *, source: str = "") -> ArmModel:
             lo, hi = model.actuator_ctrlrange[ai]
             rating = float(min(abs(lo), abs(hi))) or None
         motors.append(Motor(
-            name=name_of(mujoco.mjtObj.mjOBJ_ACTUATOR, ai, "actuator"),
-            joint=name_of(mujoco.mjtObj.mjOBJ_JOINT, ji, "joint"),
+            name=_name(model, obj.mjOBJ_ACTUATOR, ai, "actuator"),
+            joint=_name(model, obj.mjOBJ_JOINT, ji, "joint"),
             gear=float(model.actuator_gear[ai, 0]),
             rating=rating,
         ))
+    gravity = tuple(float(x) for x in model.opt.gravity)
+    if model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_GRAVITY):
+        if any(gravity):
+            notes.append(f"gravity is disabled by the model's <option><flag gravity=\"disable\"/> "
+                         f"(option gravity {list(gravity)} is not applied): the statics have no gravity")
+        gravity = (0.0, 0.0, 0.0)
     name = model.names[: model.names.index(b"\0")].decode() if model.names else ""
     return ArmModel(
         name=name or Path(source).stem,
         bodies=tuple(bodies),
         motors=tuple(motors),
-        gravity=tuple(float(x) for x in model.opt.gravity),
+        gravity=gravity,
         source=source,
+        notes=tuple(notes),
     )
 
 
@@ -305,12 +392,14 @@ def name_unnamed(spec: mujoco.MjSpec) -> mujoco.MjSpec:
     return spec
 
 
-def read_mjcf_spec(path: str | Path) -> mujoco.MjSpec:
-    """Parse an MJCF file into an `mujoco.MjSpec` (unnamed elements named, `name_unnamed`).
+def read_mjcf_spec(path: str | Path, *, notes: list | None = None) -> mujoco.MjSpec:
+    """Parse an MJCF file into an `mujoco.MjSpec`: unnamed elements named (`name_unnamed`), geoms and textures
+    whose files are missing dropped when statics does not need them (`drop_missing_assets`; its notes are
+    appended to ``notes``).
 
     Both the arm description (`arm_from_mjcf`) and the simulated model of the check
     (`eqcheck.sim.model.prepare`) start from this spec. A missing or malformed
-    file is an InputError.
+    file, or a missing mesh that an inertia is computed from, is an InputError.
     """
     p = Path(path)
     if not p.is_file():
@@ -319,6 +408,9 @@ def read_mjcf_spec(path: str | Path) -> mujoco.MjSpec:
         spec = mujoco.MjSpec.from_file(str(p))
     except Exception as e:  # MuJoCo raises ValueError/RuntimeError with its own message
         raise InputError(str(p), "", f"MuJoCo cannot load this MJCF: {' '.join(str(e).split())}") from None
+    found = drop_missing_assets(spec, p)
+    if notes is not None:
+        notes.extend(found)
     return name_unnamed(spec)
 
 
@@ -336,8 +428,10 @@ def load_mjcf(path: str | Path) -> mujoco.MjModel:
 
 
 def arm_from_mjcf(path: str | Path) -> ArmModel:
-    """Read an MJCF file (any tree of hinge and slide joints) into an `ArmModel`."""
-    return arm_from_mjmodel(load_mjcf(path), source=str(path))
+    """Read an MJCF file (any tree of hinge and slide joints) into an `ArmModel` (`arm_from_mjmodel`)."""
+    notes: list[str] = []
+    model = compile_spec(read_mjcf_spec(path, notes=notes), path)
+    return arm_from_mjmodel(model, source=str(path), notes=notes)
 
 
 def load_arm(path: str | Path) -> ArmModel:

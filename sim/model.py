@@ -158,7 +158,7 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
     """Compile the check model for ``arm`` (from the user's MJCF file when ``path`` is one)."""
     path = Path(path) if path is not None else None
     spec = _spec_for(path, arm)
-    notes: list[str] = []
+    notes: list[str] = list(arm.notes)  # what reading the model file found (dropped meshes, references, gravity)
     joint_names = arm.joint_names
     # joints of the spec, by name, to attach motors where none exists
     actuated: dict[str, mujoco.MjsActuator] = {}
@@ -191,6 +191,10 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
     for bit in DISABLED:
         model.opt.disableflags |= int(bit)
     model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL)
+    if model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_ACTUATION):
+        model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
+        notes.append("the model disables actuation (<flag actuation=\"disable\"/>): enabled for the check, "
+                     "whose motors apply the holding torques")
     notes.extend(_held_by(model))
     if np.any(model.body_gravcomp != 0):
         names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i) for i in np.flatnonzero(model.body_gravcomp)]
