@@ -114,7 +114,12 @@ def test_log_content_is_what_the_first_writer_wrote(pinned, decimate, tmp_path):
     sc, results, want = pinned
     want = want["logs"][str(decimate)]
     got = decoded(write_log(results, scenario=sc, log_dir=tmp_path, decimate=decimate))
-    assert got["schemas"] == want["schemas"]
+    # the schema texts are sim.mcap_log.schemas.SCHEMAS (tests/test_foxglove.py compares them with Foxglove's
+    # published ones; SceneUpdate became complete after the fixture): the same names and encodings, and those
+    from eqcheck.sim.mcap_log.schemas import SCHEMAS
+
+    assert [s[:2] for s in got["schemas"]] == [s[:2] for s in want["schemas"]]
+    assert all(json.loads(s[2]) == SCHEMAS[s[0]] for s in got["schemas"])
     assert got["channels"] == want["channels"]
     assert got["attachments"] == want["attachments"]
     assert len(got["messages"]) == len(want["messages"])

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from eqcheck.analysis import drift_log as L
 
+from .schemas import LINE_TYPE
 from .text import json_text
 
 if TYPE_CHECKING:
@@ -137,7 +138,8 @@ def _body_entities(arm, L0: float) -> str:
                 segs += [tuple(g.fromto[:3]), tuple(g.fromto[3:])]
         lines = []
         if segs:
-            lines.append({"type": 2, "pose": _IDENTITY, "thickness": 0.012 * L0, "scale_invariant": False,
+            lines.append({"type": LINE_TYPE["LINE_LIST"], "pose": _IDENTITY, "thickness": 0.012 * L0,
+                          "scale_invariant": False,
                           "points": [{"x": p[0], "y": p[1], "z": p[2]} for p in segs], "color": _LINK_COLOR,
                           "colors": [], "indices": []})
         spheres = []
