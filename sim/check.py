@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,12 +26,11 @@ from eqcheck.models.errors import InputError, fmt_bytes, fmt_count
 from eqcheck.models.scenario import MAX_STEPS, CaseSpec, Scenario
 from eqcheck.sim import mujoco_warnings
 from eqcheck.sim.model import CheckModel, prepare
+from eqcheck.sim.rollout import CONTROL_SPEC, STATE_SPEC, simulate_batch, simulate_steps, trajectories  # noqa: F401
 from eqcheck.analysis.linear import Response, Stability, linear_response, linear_responses
 from eqcheck.sim.verdict import Verdict, horizon_and_resolution, judge
 from eqcheck.sim.wrenches import generalized_load, xfrc_applied
 
-CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
-STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 MUJOCO_AGREEMENT = 1e-9  # relative: analytic vs MuJoCo inverse dynamics
 MAX_CHECK_BYTES = 16 * 2**30  # estimated peak memory of one check (`check_cost`): refused above (24 GiB machine)
 LOG_FRAME_BYTES = 600  # per logged frame and (1 + nq): the log's messages and text while it is written (measured
@@ -348,59 +346,11 @@ def controls_for(cm: CheckModel, tau: np.ndarray) -> tuple[np.ndarray, list[str]
     return ctrl, saturated
 
 
-def simulate_steps(model: mujoco.MjModel, qpos0, ctrl, xfrc, nstep: int) -> np.ndarray:
-    """The plain loop: mj_step ``nstep`` times from rest at ``qpos0`` (model.nq,), MuJoCo's qpos (`NameMap.qpos`).
-
-    Returns states (nstep x nstate), FULLPHYSICS.
-    """
-    data = mujoco.MjData(model)
-    data.qpos[:] = qpos0
-    data.ctrl[:] = ctrl
-    data.xfrc_applied[:] = xfrc
-    out = np.zeros((nstep, mujoco.mj_stateSize(model, STATE_SPEC)))
-    for k in range(nstep):
-        mujoco.mj_step(model, data)
-        mujoco.mj_getState(model, data, out[k], STATE_SPEC)
-    return out
-
-
-def simulate_batch(models, q0s, ctrls, xfrcs, nstep: int, *, nthread: int | None = None) -> np.ndarray:
-    """Many runs through `mujoco.rollout` on every core. Returns states (nbatch x nstep x nstate).
-
-    ``models``: one MjModel per run (same size signature); q0s (nbatch x model.nq) MuJoCo qpos,
-    ctrls (nbatch x nu), xfrcs (nbatch x nbody x 6). The control vector carries
-    ``xfrc_applied`` too (``mjSTATE_XFRC_APPLIED``), or rollout would drop it.
-    """
-    from mujoco import rollout
-
-    nbatch = len(models)
-    m0 = models[0]
-    nthread = max(1, min(nthread or os.cpu_count() or 1, nbatch))
-    datas = [mujoco.MjData(m0) for _ in range(nthread)]
-    nstate = mujoco.mj_stateSize(m0, STATE_SPEC)
-    init = np.zeros((nbatch, nstate))
-    d = datas[0]
-    for i, (m, q0) in enumerate(zip(models, q0s)):
-        mujoco.mj_resetData(m, d)
-        d.qpos[:] = q0
-        mujoco.mj_getState(m, d, init[i], STATE_SPEC)
-    control = np.concatenate([np.asarray(ctrls).reshape(nbatch, -1), np.asarray(xfrcs).reshape(nbatch, -1)],
-                             axis=1)[:, None, :]
-    control = np.repeat(control, nstep, axis=1)
-    state, _ = rollout.rollout(list(models), datas, init, control, control_spec=CONTROL_SPEC, nstep=nstep)
-    return state
-
-
-def _unpack(model: mujoco.MjModel, names, q0: np.ndarray, states: np.ndarray, timestep: float):
-    """time (nt,), q (nt x nq), qdot (nt x nq) in arm joint order (by name), the initial state prepended."""
+def _unpack(model: mujoco.MjModel, names, states: np.ndarray):
+    """q and qdot (nstep x nq each) in arm joint order (by name) of FULLPHYSICS states (nstep x nstate)."""
     t_off = mujoco.mj_stateSize(model, int(mujoco.mjtState.mjSTATE_TIME))
     q_off = mujoco.mj_stateSize(model, int(mujoco.mjtState.mjSTATE_TIME) | int(mujoco.mjtState.mjSTATE_QPOS))
-    nq, nv = model.nq, model.nv
-    nstep = states.shape[0]
-    time = np.arange(nstep + 1) * timestep
-    q = np.vstack([q0[None, :], names.joint_q(states[:, t_off:t_off + nq])])
-    qdot = np.vstack([np.zeros((1, len(q0))), names.joint_v(states[:, q_off:q_off + nv])])
-    return time, q, qdot
+    return (names.joint_q(states[:, t_off:t_off + model.nq]), names.joint_v(states[:, q_off:q_off + model.nv]))
 
 
 @dataclass(frozen=True)
@@ -535,50 +485,57 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
         nstep = max(1, int(round(it.case.duration / it.case.timestep)))
         key = (id(it.cm.model), nstep, it.case.timestep)
         groups.setdefault(key, []).append(k)
-    states: dict[int, np.ndarray] = {}
+    # the simulation runs in the background (MuJoCo releases the GIL) while the linear responses and the
+    # horizons, which depend on the cases only, are computed here: a core that would wait is used
+    from concurrent.futures import ThreadPoolExecutor
+
     breaks: dict[int, mujoco_warnings.Stop] = {}  # job: where MuJoCo stopped simulating it as asked
     warned: dict[int, list[str]] = {}  # case: notes on MuJoCo's warnings, once each
-    for (_, nstep, h), ks in groups.items():
-        models = [items[jobs[k][0]].model for k in ks]
-        q0s = [items[jobs[k][0]].cm.names.qpos(items[jobs[k][0]].case.q) for k in ks]
-        xf = [items[jobs[k][0]].xfrc for k in ks]
-        cs = [ctrls[k] for k in ks]
-        m0 = items[jobs[ks[0]][0]].model
-        names = [mujoco.mj_id2name(m0, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"#{a}" for a in range(m0.nu)]
-        if use_rollout:
-            with mujoco_warnings.captured() as messages:  # not on stderr, not into ./MUJOCO_LOG.TXT
-                out = simulate_batch(models, q0s, cs, xf, nstep, nthread=nthread)
-            for k, s in zip(ks, out):
-                states[k] = s
-            stops, rest = mujoco_warnings.find_stops({k: states[k] for k in ks}, {k: ctrls[k] for k in ks}, h,
-                                                     messages, actuator_names=names)
-            _note_stops(ks, jobs, h, stops, rest, breaks, warned)
-        else:
-            for k, m, q0, c, x in zip(ks, models, q0s, cs, xf):
-                with mujoco_warnings.captured() as messages:
-                    states[k] = simulate_steps(m, q0, c, x, nstep)
-                stops, rest = mujoco_warnings.find_stops({k: states[k]}, {k: c}, h, messages, own=True,
-                                                         actuator_names=names)
-                _note_stops([k], jobs, h, stops, rest, breaks, warned)
+    with ThreadPoolExecutor(1) as pool:
+        sims = [(ks, h, pool.submit(_simulate_group, [items[jobs[k][0]] for k in ks], [ctrls[k] for k in ks], nstep,
+                                    use_rollout=use_rollout, nthread=nthread))
+                for (_, nstep, h), ks in groups.items()]
+        responses = _responses(items)
+        horizons: dict[int, tuple] = {}
+        times: dict[tuple, np.ndarray] = {}
+        for i, it in enumerate(items):
+            nt = max(1, int(round(it.case.duration / it.case.timestep))) + 1
+            grid = (nt, it.case.timestep)
+            if grid not in times:
+                times[grid] = np.arange(nt) * it.case.timestep
+            horizons[i] = horizon_and_resolution(time=times[grid], response=responses[i],
+                                                 tolerance=it.case.tolerance, tau_scale=it.tau_scale)
+        traj: dict[int, tuple] = {}  # job -> (q, qdot, drift) (nt x nq each), views into one array per group
+        for ks, h, fut in sims:
+            Q, V, T, messages = fut.result()
+            m0 = items[jobs[ks[0]][0]].model
+            names = [mujoco.mj_id2name(m0, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"#{a}" for a in range(m0.nu)]
+            if use_rollout:
+                stops, rest = mujoco_warnings.find_stops({k: T[n][:, None] for n, k in enumerate(ks)},
+                                                         {k: ctrls[k] for k in ks}, h, messages, actuator_names=names)
+                _note_stops(ks, jobs, h, stops, rest, breaks, warned)
+            else:
+                for n, k in enumerate(ks):
+                    stops, rest = mujoco_warnings.find_stops({k: T[n][:, None]}, {k: ctrls[k]}, h, messages[n],
+                                                             own=True, actuator_names=names)
+                    _note_stops([k], jobs, h, stops, rest, breaks, warned)
+            for n, k in enumerate(ks):
+                if k in breaks:  # what follows MuJoCo's stop is not this case's motion: never let it pass
+                    Q[n, breaks[k].step + 1:] = np.nan
+                    V[n, breaks[k].step + 1:] = np.nan
+            D = Q - np.array([items[jobs[k][0]].case.q for k in ks], float).reshape(len(ks), 1, -1)
+            for n, k in enumerate(ks):
+                traj[k] = (Q[n], V[n], D[n])
     runs: dict[tuple[int, str], Run] = {}
-    responses = _responses(items)
-    horizons: dict[int, tuple] = {}
     for k, (i, label, tau) in enumerate(jobs):
         it = items[i]
-        q0 = np.asarray(it.case.q)
-        time, q, qdot = _unpack(it.model, it.cm.names, q0, states[k], it.case.timestep)
+        q, qdot, drift = traj[k]
+        time = times[(len(q), it.case.timestep)]
         extra = list(sats[k])
-        if k in breaks:  # what follows MuJoCo's stop is not this case's motion: never let it pass
-            b = breaks[k].step
-            q[b + 1:] = np.nan
-            qdot[b + 1:] = np.nan
-            extra.append(f"MuJoCo stopped simulating the case at t = {b * it.case.timestep:.6g} s "
+        if k in breaks:
+            extra.append(f"MuJoCo stopped simulating the case at t = {breaks[k].step * it.case.timestep:.6g} s "
                          f"({breaks[k].what}): the run diverged")
-        drift = q - q0[None, :]
-        effort = np.tile(joint_effort(it.cm, ctrls[k]), (len(time), 1))
-        if i not in horizons:
-            horizons[i] = horizon_and_resolution(time=time, response=responses[i], tolerance=it.case.tolerance,
-                                                 tau_scale=it.tau_scale)
+        effort = np.broadcast_to(joint_effort(it.cm, ctrls[k]), q.shape)  # constant: one row, read-only
         verdict = judge(time=time, drift=drift, response=responses[i], tolerance=it.case.tolerance,
                         tau_scale=it.tau_scale, extra_reasons=extra, joint_names=it.arm.joint_names,
                         horizon=horizons[i])
@@ -615,6 +572,31 @@ def _note_stops(ks, jobs, timestep, stops, rest, breaks, warned) -> None:
             note = f"MuJoCo warned while simulating this case (with the others of its batch): {m}"
             if note not in warned.setdefault(i, []):
                 warned[i].append(note)
+
+
+def _simulate_group(its: list[_Prepared], ctrls, nstep: int, *, use_rollout: bool, nthread):
+    """q and qdot (nrun x nstep + 1 x nq each, arm joint order), the states' times (nrun x nstep) and MuJoCo's
+    warnings (one list for the rollout, one per run for the plain loop) of runs of one model and step count."""
+    names = its[0].cm.names
+    qpos0s = np.array([it.cm.names.qpos(it.case.q) for it in its])
+    xf = np.array([it.xfrc for it in its])
+    cs = np.array(ctrls)
+    if use_rollout:
+        with mujoco_warnings.captured() as messages:  # not on stderr, not into ./MUJOCO_LOG.TXT
+            Q, V, T = trajectories([it.model for it in its], qpos0s, cs, xf, nstep, qpos_adr=names.qpos_adr,
+                                   dof_adr=names.dof_adr, nthread=nthread)
+        return Q, V, T, messages
+    Q = np.empty((len(its), nstep + 1, len(names.qpos_adr)))
+    V = np.empty_like(Q)
+    T = np.empty((len(its), nstep))
+    per_run = []
+    for n, (it, q0, c, x) in enumerate(zip(its, qpos0s, cs, xf)):
+        with mujoco_warnings.captured() as messages:
+            states = simulate_steps(it.model, q0, c, x, nstep)
+        per_run.append(messages)
+        Q[n, 0], V[n, 0], T[n] = q0[names.qpos_adr], 0.0, states[:, 0]
+        Q[n, 1:], V[n, 1:] = _unpack(it.model, names, states)
+    return Q, V, T, per_run
 
 
 def _responses(items: list[_Prepared]) -> dict[int, Response]:

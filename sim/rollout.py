@@ -1,0 +1,134 @@
+"""Headless runs under constant input: `mujoco.rollout` on every core, and the plain ``mj_step`` loop.
+
+A run starts at rest at ``qpos0`` and steps with constant ``ctrl`` and ``xfrc_applied``
+(nbody x 6, [force; torque] in world axes at each body's centre of mass). `mujoco.rollout`
+takes the input per step, so a constant input would be an (nbatch x nstep x ncontrol)
+array; for 256 runs of 2000 steps that is 100 MB, and filling fresh memory of that size
+costs more than simulating it on this kind of machine. `trajectories` therefore rolls out
+in segments of a few thousand case-steps, each continuing from the full physics state the
+previous one ended in, through one persistent thread pool, with one small input array
+reused by every segment. A segment boundary changes nothing: MuJoCo's step is a function
+of the full physics state (``mjSTATE_FULLPHYSICS``) and the input alone, except for the
+constraint solver's warm start, which the check model never uses (contacts, limits,
+equality constraints and friction loss are switched off: no constraint exists). A model
+that could have constraints is rolled out in one segment. `tests/test_check.py` checks
+that segmented runs equal one rollout and the plain loop (`simulate_steps`) bit for bit.
+"""
+
+from __future__ import annotations
+
+import os
+
+import mujoco
+import numpy as np
+
+__all__ = ["CONTROL_SPEC", "STATE_SPEC", "SEGMENT_BYTES", "simulate_steps", "simulate_batch", "trajectories"]
+
+CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
+STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+SEGMENT_BYTES = 4 << 20  # input and output buffers of one rollout segment
+_NO_CONSTRAINTS = (int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+                   | int(mujoco.mjtDisableBit.mjDSBL_EQUALITY) | int(mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS))
+
+
+def simulate_steps(model: mujoco.MjModel, qpos0, ctrl, xfrc, nstep: int) -> np.ndarray:
+    """The plain loop: mj_step ``nstep`` times from rest at ``qpos0`` (model.nq,), MuJoCo's qpos (`NameMap.qpos`).
+
+    Returns states (nstep x nstate), FULLPHYSICS.
+    """
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos0
+    data.ctrl[:] = ctrl
+    data.xfrc_applied[:] = xfrc
+    out = np.zeros((nstep, mujoco.mj_stateSize(model, STATE_SPEC)))
+    for k in range(nstep):
+        mujoco.mj_step(model, data)
+        mujoco.mj_getState(model, data, out[k], STATE_SPEC)
+    return out
+
+
+def simulate_batch(models, q0s, ctrls, xfrcs, nstep: int, *, nthread: int | None = None,
+                   segment_bytes: int = SEGMENT_BYTES) -> np.ndarray:
+    """Many runs through `mujoco.rollout` on every core. Returns states (nbatch x nstep x nstate).
+
+    ``models``: one MjModel per run (same size signature); q0s (nbatch x model.nq) MuJoCo qpos,
+    ctrls (nbatch x nu), xfrcs (nbatch x nbody x 6). The control vector carries
+    ``xfrc_applied`` too (``mjSTATE_XFRC_APPLIED``), or rollout would drop it.
+    """
+    models = list(models)
+    out = np.empty((len(models), nstep, mujoco.mj_stateSize(models[0], STATE_SPEC)))
+
+    def sink(k0, k1, state):
+        out[:, k0:k1] = state
+
+    _rollout(models, q0s, ctrls, xfrcs, nstep, sink, nthread=nthread, segment_bytes=segment_bytes)
+    return out
+
+
+def trajectories(models, qpos0s, ctrls, xfrcs, nstep: int, *, qpos_adr, dof_adr, nthread: int | None = None,
+                 segment_bytes: int = SEGMENT_BYTES) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """q and qdot (nbatch x nstep + 1 x nq each, the initial state first) of many runs, in the order of the
+    MuJoCo qpos addresses ``qpos_adr`` and dof addresses ``dof_adr`` (nq,) (the arm's joints, `NameMap`),
+    and the time of every state after a step (nbatch x nstep, s: where MuJoCo reset a run, it falls back).
+
+    Inputs as `simulate_batch`; only these columns of the states are kept.
+    """
+    models = list(models)
+    nbatch, m0 = len(models), models[0]
+    qpos_adr, dof_adr = np.asarray(qpos_adr, np.intp), np.asarray(dof_adr, np.intp)
+    t_off = mujoco.mj_stateSize(m0, int(mujoco.mjtState.mjSTATE_TIME))
+    v_off = mujoco.mj_stateSize(m0, int(mujoco.mjtState.mjSTATE_TIME) | int(mujoco.mjtState.mjSTATE_QPOS))
+    cols_q, cols_v = t_off + qpos_adr, v_off + dof_adr
+    q = np.empty((nbatch, nstep + 1, len(qpos_adr)))
+    v = np.empty((nbatch, nstep + 1, len(dof_adr)))
+    q[:, 0] = np.asarray(qpos0s, float).reshape(nbatch, -1)[:, qpos_adr]
+    v[:, 0] = 0.0
+    t = np.empty((nbatch, nstep))
+
+    def sink(k0, k1, state):
+        q[:, k0 + 1:k1 + 1] = state[:, :, cols_q]
+        v[:, k0 + 1:k1 + 1] = state[:, :, cols_v]
+        t[:, k0:k1] = state[:, :, 0]
+
+    _rollout(models, qpos0s, ctrls, xfrcs, nstep, sink, nthread=nthread, segment_bytes=segment_bytes)
+    return q, v, t
+
+
+def _rollout(models, qpos0s, ctrls, xfrcs, nstep: int, sink, *, nthread, segment_bytes) -> None:
+    """Roll out in segments; ``sink(k0, k1, states)`` takes the states after steps k0 + 1 .. k1
+    (nbatch x (k1 - k0) x nstate; the buffer is reused by the next segment)."""
+    from mujoco import rollout
+
+    nbatch, m0 = len(models), models[0]
+    nthread = max(1, min(nthread or os.cpu_count() or 1, nbatch))
+    datas = [mujoco.MjData(m0) for _ in range(nthread)]
+    nstate = mujoco.mj_stateSize(m0, STATE_SPEC)
+    init = np.zeros((nbatch, nstate))
+    d = datas[0]
+    for i, (m, q0) in enumerate(zip(models, qpos0s)):
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = q0
+        mujoco.mj_getState(m, d, init[i], STATE_SPEC)
+    control = np.concatenate([np.asarray(ctrls, float).reshape(nbatch, -1),
+                              np.asarray(xfrcs, float).reshape(nbatch, -1)], axis=1)
+    ncontrol = control.shape[1]
+    if ncontrol != mujoco.mj_stateSize(m0, CONTROL_SPEC):
+        raise ValueError(f"control: {ncontrol} values per run, the model takes {mujoco.mj_stateSize(m0, CONTROL_SPEC)}")
+    constraint_free = all(int(m.opt.disableflags) & _NO_CONSTRAINTS == _NO_CONSTRAINTS for m in models)
+    per_step = 8 * nbatch * (ncontrol + nstate + m0.nsensordata)
+    seg = max(1, min(nstep, segment_bytes // per_step)) if constraint_free else max(nstep, 1)
+    inputs = np.ascontiguousarray(np.broadcast_to(control[:, None, :], (nbatch, seg, ncontrol)))
+    state = np.empty((nbatch, seg, nstate))
+    sensordata = np.empty((nbatch, seg, m0.nsensordata))
+    with rollout.Rollout(nthread=nthread if nthread > 1 else 0) as pool:
+        k0 = 0
+        while k0 < nstep:
+            n = min(seg, nstep - k0)
+            if n < seg:  # the last, shorter segment
+                inputs, state, sensordata = (np.ascontiguousarray(inputs[:, :n]), np.empty((nbatch, n, nstate)),
+                                             np.empty((nbatch, n, m0.nsensordata)))
+            pool.rollout(models, datas, init, inputs, control_spec=CONTROL_SPEC, skip_checks=True, nstep=n,
+                         state=state, sensordata=sensordata)
+            sink(k0, k0 + n, state)
+            init = np.ascontiguousarray(state[:, -1])
+            k0 += n
