@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,7 +27,8 @@ from eqcheck.models.errors import InputError, fmt_bytes, fmt_count
 from eqcheck.models.scenario import MAX_STEPS, CaseSpec, Scenario
 from eqcheck.sim import mujoco_warnings
 from eqcheck.sim.model import CheckModel, prepare
-from eqcheck.sim.rollout import CONTROL_SPEC, STATE_SPEC, simulate_batch, simulate_steps, trajectories  # noqa: F401
+from eqcheck.sim.rollout import (CONTROL_SPEC, STATE_SPEC, segment_steps, simulate_batch,  # noqa: F401
+                                 simulate_steps, trajectories)
 from eqcheck.analysis.linear import Response, Stability, linear_response, linear_responses
 from eqcheck.sim.verdict import Verdict, horizon_and_resolution, judge
 from eqcheck.sim.wrenches import generalized_load, xfrc_applied
@@ -372,11 +374,12 @@ class CheckCost:
 def check_cost(items: list[_Prepared], *, log_every=None) -> CheckCost:
     """Estimate the memory of simulating, judging (and logging, ``log_every`` 'auto' or N) prepared cases.
 
-    Per run of nstep steps: the rollout's states (nstep x nstate) and its control
-    input (nstep x ncontrol, twice: the repeated array and rollout's copy; one group
-    at a time), and time, q, qdot, drift, effort
-    (nt x (1 + 4 nq + nv)); per case G(t) (nt x nq x nq), plus the batched response's
-    complex work arrays; the log's frames (`LOG_FRAME_BYTES` x (1 + nq) each).
+    Per run of nstep steps: q, qdot and drift (nt x 3 nq); per group of runs rolled out together,
+    the rollout's segment buffers (`sim.rollout`: states, sensor data, the input and the
+    columns taken from them, for at most `sim.rollout.SEGMENT_BYTES` worth of steps; the whole
+    run for a model that could have constraints); per case G(t) (nt x nq x nq), plus the
+    batched response's complex work arrays (computed while the rollout runs: both are alive
+    at once); the log's frames (`LOG_FRAME_BYTES` x (1 + nq) each).
     A duration / timestep beyond `MAX_STEPS` is a cost beyond any limit (never
     converted to an int).
     """
@@ -395,8 +398,8 @@ def check_cost(items: list[_Prepared], *, log_every=None) -> CheckCost:
         nstate = mujoco.mj_stateSize(m, STATE_SPEC) + m.nsensordata
         ncontrol = m.nu + 6 * m.nbody
         case_bytes = {
-            "states": 8 * nruns * nstep * nstate,
-            "runs": 8 * nruns * nt * (1 + 4 * nq + nv),
+            "states": 0,
+            "runs": 8 * nruns * nt * 3 * nq,
             "responses": 8 * nt * nq * nq,
             "log": 0,
         }
@@ -406,12 +409,16 @@ def check_cost(items: list[_Prepared], *, log_every=None) -> CheckCost:
         for k, v in case_bytes.items():
             parts[k] += v
         key = (id(it.cm.model), nstep)
-        groups[key] = groups.get(key, 0) + 2 * 8 * nruns * nstep * ncontrol  # np.repeat's and rollout's copy
+        nb, _ = groups.get(key, (0, None))
+        groups[key] = (nb + nruns, (m, nstep, nstate, ncontrol, nq))
         steps_total += nruns * nstep
         if sum(case_bytes.values()) > worst_bytes:
             worst_bytes = sum(case_bytes.values())
             worst = (it.case.name, it.case.duration, it.case.timestep, nstep)
-    parts["controls"] = int(max(groups.values(), default=0))
+    for nb, (m, nstep, nstate, ncontrol, nq) in groups.values():  # groups are rolled out one after the other
+        seg = segment_steps(m, nb, nstep)
+        parts["states"] = max(parts["states"], 8 * nb * seg * (nstate + 2 * nq))
+        parts["controls"] = max(parts["controls"], 8 * nb * seg * ncontrol)
     # the batched linear response's work array g(t) (complex) of up to RESPONSE_CHUNK cases of one grid at once
     grids: dict[tuple, int] = {}
     for it in items:

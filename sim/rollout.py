@@ -22,7 +22,8 @@ import os
 import mujoco
 import numpy as np
 
-__all__ = ["CONTROL_SPEC", "STATE_SPEC", "SEGMENT_BYTES", "simulate_steps", "simulate_batch", "trajectories"]
+__all__ = ["CONTROL_SPEC", "STATE_SPEC", "SEGMENT_BYTES", "segment_steps", "simulate_steps", "simulate_batch",
+           "trajectories"]
 
 CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
@@ -94,6 +95,19 @@ def trajectories(models, qpos0s, ctrls, xfrcs, nstep: int, *, qpos_adr, dof_adr,
     return q, v, t
 
 
+def segment_steps(models, nbatch: int, nstep: int, *, segment_bytes: int = SEGMENT_BYTES) -> int:
+    """Steps per rollout segment of ``nbatch`` runs of ``models`` (one MjModel or a list): as many as
+    fit in ``segment_bytes`` of input, states and sensor data; all ``nstep`` for a model that could
+    have constraints (see the module docstring)."""
+    models = [models] if isinstance(models, mujoco.MjModel) else list(models)
+    m0 = models[0]
+    if not all(int(m.opt.disableflags) & _NO_CONSTRAINTS == _NO_CONSTRAINTS for m in models):
+        return max(nstep, 1)
+    per_step = 8 * nbatch * (mujoco.mj_stateSize(m0, CONTROL_SPEC) + mujoco.mj_stateSize(m0, STATE_SPEC)
+                             + m0.nsensordata)
+    return max(1, min(nstep, segment_bytes // per_step))
+
+
 def _rollout(models, qpos0s, ctrls, xfrcs, nstep: int, sink, *, nthread, segment_bytes) -> None:
     """Roll out in segments; ``sink(k0, k1, states)`` takes the states after steps k0 + 1 .. k1
     (nbatch x (k1 - k0) x nstate; the buffer is reused by the next segment)."""
@@ -114,9 +128,7 @@ def _rollout(models, qpos0s, ctrls, xfrcs, nstep: int, sink, *, nthread, segment
     ncontrol = control.shape[1]
     if ncontrol != mujoco.mj_stateSize(m0, CONTROL_SPEC):
         raise ValueError(f"control: {ncontrol} values per run, the model takes {mujoco.mj_stateSize(m0, CONTROL_SPEC)}")
-    constraint_free = all(int(m.opt.disableflags) & _NO_CONSTRAINTS == _NO_CONSTRAINTS for m in models)
-    per_step = 8 * nbatch * (ncontrol + nstate + m0.nsensordata)
-    seg = max(1, min(nstep, segment_bytes // per_step)) if constraint_free else max(nstep, 1)
+    seg = segment_steps(models, nbatch, nstep, segment_bytes=segment_bytes)
     inputs = np.ascontiguousarray(np.broadcast_to(control[:, None, :], (nbatch, seg, ncontrol)))
     state = np.empty((nbatch, seg, nstate))
     sensordata = np.empty((nbatch, seg, m0.nsensordata))

@@ -112,13 +112,13 @@ def test_scenario_fields_named(tmp_path):
 
 
 def test_check_budget_refuses_before_simulating(rr):
-    """1e8 steps of a 2-joint arm: the figure (GiB) and the options, not a 20 GiB allocation."""
-    sc = load_scenario(rr, overrides={"duration": 1e5})
+    """2e8 steps of a 2-joint arm: the figure (GiB) and the options, not a 20 GiB allocation."""
+    sc = load_scenario(rr, overrides={"duration": 2e5})
     items = _prepare_all(sc)
     out, peak = peak_mib(lambda: run_prepared(items))
     assert isinstance(out, InputError), out
     text = str(out)
-    assert "case 'c1'" in text and "100,000,000 steps per run" in text and "GiB of memory" in text
+    assert "case 'c1'" in text and "200,000,000 steps per run" in text and "GiB of memory" in text
     assert "--duration" in text and "--timestep" in text and "of simulation" in text
     assert peak < 50, peak
 
