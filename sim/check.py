@@ -374,8 +374,8 @@ class CheckCost:
 def check_cost(items: list[_Prepared], *, log_every=None) -> CheckCost:
     """Estimate the memory of simulating, judging (and logging, ``log_every`` 'auto' or N) prepared cases.
 
-    Per run of nstep steps: q, qdot and drift (nt x 3 nq); per group of runs rolled out together,
-    the rollout's segment buffers (`sim.rollout`: states, sensor data, the input and the
+    Per run of nstep steps: q, qdot and drift (nt x 3 nq) and the states' times; per group of
+    runs rolled out together, the rollout's segment buffers (`sim.rollout`: states, sensor data, the input and the
     columns taken from them, for at most `sim.rollout.SEGMENT_BYTES` worth of steps; the whole
     run for a model that could have constraints); per case G(t) (nt x nq x nq), plus the
     batched response's complex work arrays (computed while the rollout runs: both are alive
@@ -399,7 +399,7 @@ def check_cost(items: list[_Prepared], *, log_every=None) -> CheckCost:
         ncontrol = m.nu + 6 * m.nbody
         case_bytes = {
             "states": 0,
-            "runs": 8 * nruns * nt * 3 * nq,
+            "runs": 8 * nruns * nt * (3 * nq + 1),
             "responses": 8 * nt * nq * nq,
             "log": 0,
         }
