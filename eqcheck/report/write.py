@@ -26,7 +26,7 @@ from pathlib import Path
 from eqcheck.models.errors import InputError
 
 from .format import display_path, fq, is_prismatic, load_names
-from .markdown import IMG_DIR, PICTURE_NOTE, Entry, Figures, build_markdown, case_key
+from .markdown import IMG_DIR, PICTURE_NOTE, Entry, Figures, build_markdown, case_ids
 from .notes import load_notes, notes_path_for
 from .plots import drift_plot
 
@@ -53,10 +53,10 @@ def pose_jobs(entries: list[Entry], out_dir: Path) -> tuple[list, dict]:
     from eqcheck.report.render import LoadMark, PoseJob
 
     jobs, rel = [], {}
-    for e in entries:
+    for e, ids in zip(entries, case_ids(entries)):
         sc = e.scenario
         for r in e.results:
-            key = case_key(sc, r.case.name)
+            key = ids[r.case.name].key
             cn = e.notes.cases.get(r.case.name) if e.notes else None
             names = load_names(cn, r.loads)
             marks = tuple(LoadMark(ld.body, tuple(ld.point), tuple(ld.force), tuple(ld.moment), n)
@@ -102,11 +102,11 @@ def write_report(entries: list[Entry], out_dir, *, name: str = "report.md", rend
         figures = Figures()
         staged = []
         if plots:
-            for e in entries:
+            for e, ids in zip(entries, case_ids(entries)):
                 for r in e.results:
                     if r.analytic is None:
                         continue
-                    key = case_key(e.scenario, r.case.name)
+                    key = ids[r.case.name].key
                     p = drift_plot(r, stage / IMG_DIR / f"{key}-drift.png", width=width, height=height)
                     figures.drift[key] = f"{IMG_DIR}/{p.name}"
                     staged.append(p)
