@@ -13,6 +13,7 @@ import numpy as np
 
 from eqcheck.models import units
 from eqcheck.models.arm import JOINT_KINDS, PRISMATIC, ArmModel, Body, Geometry, Joint, Motor, PartFrame
+from eqcheck.models.bounds import GEAR_RANGE, check_arm, check_body_mass
 from eqcheck.models.errors import InputError, fmt
 from eqcheck.models.tomlread import Reader, load_toml
 from eqcheck.models.transforms import (
@@ -22,6 +23,7 @@ from eqcheck.models.transforms import (
     inertia_matrix,
     inertia_problem,
     mat_to_quat,
+    unit_vector,
 )
 
 TOP_KEYS = {"name", "ground", "gravity", "units", "part", "joint", "weld", "motor", "description", "format"}
@@ -58,6 +60,7 @@ class Part:
     com: np.ndarray  # (3,) m, part frame
     inertia: np.ndarray  # (3 x 3) kg m^2 about com, part axes
     shape: Geometry | None
+    field: str = ""  # where in the file it was given ("part[2]")
 
 
 @dataclass(frozen=True)
@@ -110,7 +113,7 @@ def _rotation(r: Reader, u: Units) -> np.ndarray:
         return np.eye(3)
     rot.check_keys({"axis", "angle"})
     axis = np.asarray(rot.vector("axis"))
-    angle = rot.number("angle") * u.angle
+    angle = rot.number("angle", bound=("angle", u.angle)) * u.angle
     if not np.any(axis):
         if angle != 0.0:
             raise rot.error("axis", f"zero-length axis with nonzero angle {fmt(rot.raw('angle'))}")
@@ -127,16 +130,19 @@ def _shape(r: Reader | None, u: Units) -> Geometry | None:
     r.check_keys(SHAPES[kind] | {"type", "rgba"})
     rgba = r.vector("rgba", 4, (0.6, 0.6, 0.65, 1.0))
     L = u.length
+    length = ("length", L)
     if kind == "box":
-        size = np.asarray(r.vector("size")) * L
+        size = np.asarray(r.vector("size", bound=length)) * L
         if np.any(size <= 0):
             raise r.error("size", f"must be positive lengths, got {fmt(r.raw('size'))}")
-        return Geometry("box", as_tuple(size / 2), pos=as_tuple(np.asarray(r.vector("center")) * L), rgba=rgba)
-    radius = r.number("radius", positive=True) * L
+        return Geometry("box", as_tuple(size / 2), pos=as_tuple(np.asarray(r.vector("center", bound=length)) * L),
+                        rgba=rgba)
+    radius = r.number("radius", positive=True, bound=length) * L
     if kind == "sphere":
-        return Geometry("sphere", (radius,), pos=as_tuple(np.asarray(r.vector("center")) * L), rgba=rgba)
-    a = np.asarray(r.vector("from")) * L
-    b = np.asarray(r.vector("to")) * L
+        return Geometry("sphere", (radius,), pos=as_tuple(np.asarray(r.vector("center", bound=length)) * L),
+                        rgba=rgba)
+    a = np.asarray(r.vector("from", bound=length)) * L
+    b = np.asarray(r.vector("to", bound=length)) * L
     if np.allclose(a, b):
         raise r.error("to", f"must differ from 'from' ({fmt(r.raw('to'))})")
     return Geometry(kind, (radius,), fromto=as_tuple(np.concatenate([a, b])), rgba=rgba)
@@ -145,15 +151,15 @@ def _shape(r: Reader | None, u: Units) -> Geometry | None:
 def read_part(r: Reader, u: Units) -> Part:
     r.check_keys(PART_KEYS)
     name = r.string("name")
-    mass = r.number("mass", positive=True) * u.mass
-    com = np.asarray(r.vector("com", 3, [0.0, 0.0, 0.0])) * u.length
-    moments = r.vector("inertia")
-    products = r.vector("products", 3, [0.0, 0.0, 0.0])
+    mass = r.number("mass", positive=True, bound=("mass", u.mass)) * u.mass
+    com = np.asarray(r.vector("com", 3, [0.0, 0.0, 0.0], bound=("length", u.length))) * u.length
+    moments = r.vector("inertia", bound=("inertia", u.inertia))
+    products = r.vector("products", 3, [0.0, 0.0, 0.0], bound=("inertia", u.inertia))
     inertia = inertia_matrix(moments, products) * u.inertia
     problem = inertia_problem(inertia)
     if problem:
         raise r.error("inertia", f"inertia {fmt(list(moments))} with products {fmt(list(products))} {problem}")
-    return Part(name, mass, com, inertia, _shape(r.sub("shape", None), u))
+    return Part(name, mass, com, inertia, _shape(r.sub("shape", None), u), r.path)
 
 
 def read_connection(r: Reader, u: Units, kind: str | None) -> Connection:
@@ -172,21 +178,21 @@ def read_connection(r: Reader, u: Units, kind: str | None) -> Connection:
     name = r.string("name", None) or (f"weld:{parent}:{child}" if kind is None else None)
     if name is None:
         raise r.error("name", "missing (required)")
-    translation = np.asarray(r.vector("translation", 3, [0.0, 0.0, 0.0])) * u.length
+    translation = np.asarray(r.vector("translation", 3, [0.0, 0.0, 0.0], bound=("length", u.length))) * u.length
     rotation = _rotation(r, u)
     axis = None
     anchor = np.zeros(3)
     rng = None
     if kind is not None:
-        axis = np.asarray(r.vector("axis", nonzero=True))
-        axis = axis / np.linalg.norm(axis)
-        anchor = np.asarray(r.vector("anchor", 3, [0.0, 0.0, 0.0])) * u.length
+        axis = unit_vector(r.vector("axis", nonzero=True))  # any finite nonzero direction, no overflow
+        anchor = np.asarray(r.vector("anchor", 3, [0.0, 0.0, 0.0], bound=("length", u.length))) * u.length
         scale = u.length if kind == PRISMATIC else u.angle
         has_lo, has_hi = r.has("lower"), r.has("upper")
         if has_lo != has_hi:
             raise r.error("upper" if has_lo else "lower", "give both 'lower' and 'upper' (or neither)")
         if has_lo:
-            lo, hi = r.number("lower"), r.number("upper")
+            travel = ("length" if kind == PRISMATIC else "angle", scale)
+            lo, hi = r.number("lower", bound=travel), r.number("upper", bound=travel)
             if lo > hi:
                 raise r.error("lower", f"lower limit {fmt(lo)} is above upper limit {fmt(hi)}")
             rng = (lo * scale, hi * scale)
@@ -199,7 +205,7 @@ def read_cad(path: str | Path) -> ArmModel:
     top = Reader(file, load_toml(path))
     top.check_keys(TOP_KEYS)
     u = read_units(file, top.sub("units", None))
-    gravity = top.vector("gravity", 3, [0.0, 0.0, -9.80665])
+    gravity = top.vector("gravity", 3, [0.0, 0.0, -9.80665], bound=("acceleration", 1.0))
 
     parts: dict[str, Part] = {}
     for r in top.tables("part"):
@@ -270,6 +276,7 @@ def read_cad(path: str | Path) -> ArmModel:
 
     motors = _read_motors(top, u, conns)
     arm = _assemble(file, top.string("name", Path(file).stem), ground, parts, conns, order, gravity, motors)
+    check_arm(arm, file)  # the assembled bodies too (combined masses, placed frames), whatever the fields were
     return arm
 
 
@@ -289,9 +296,13 @@ def _read_motors(top: Reader, u: Units, conns: list[Connection]) -> tuple[Motor,
         seen_names.add(name)
         seen_joints.add(joint)
         gear = r.number("gear", 1.0, nonzero=True)
-        rating = r.number("rating", None, positive=True)
+        if not GEAR_RANGE[0] <= abs(gear) <= GEAR_RANGE[1]:
+            raise r.error("gear", f"{fmt(gear)} is outside |gear| in [{GEAR_RANGE[0]:g}, {GEAR_RANGE[1]:g}] "
+                                  "(models/README.md, 'Bounds')")
+        prismatic = joints[joint].kind == PRISMATIC
+        rating = r.number("rating", None, positive=True, bound=("force", u.force) if prismatic else ("moment", u.torque))
         if rating is not None:
-            rating *= u.force if joints[joint].kind == PRISMATIC else u.torque
+            rating *= u.force if prismatic else u.torque
         out.append(Motor(name, joint, gear, rating))
     return tuple(out)
 
@@ -326,6 +337,9 @@ def _assemble(file, name, ground, parts, conns, order, gravity, motors) -> ArmMo
                 geoms.append(_place_geometry(part.shape, pos, rot))
         mass, com, inertia = combine_inertials(items)
         c = incoming.get(r)
+        if c is not None:  # a moving body: MuJoCo needs its mass and inertia above mjMINVAL
+            check_body_mass(file, parts[r].field, mass, inertia,
+                            f"the body of parts {members} (moved by joint {c.name!r})")
         if c is None:  # the ground assembly: fixed at the world origin
             parent, bpos, bquat, joints = -1, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), ()
         else:

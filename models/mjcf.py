@@ -428,10 +428,17 @@ def load_mjcf(path: str | Path) -> mujoco.MjModel:
 
 
 def arm_from_mjcf(path: str | Path) -> ArmModel:
-    """Read an MJCF file (any tree of hinge and slide joints) into an `ArmModel` (`arm_from_mjmodel`)."""
+    """Read an MJCF file (any tree of hinge and slide joints) into an `ArmModel` (`arm_from_mjmodel`).
+
+    Numbers beyond the bounds of `models.bounds` are bad input, as in a CAD file.
+    """
+    from eqcheck.models.bounds import check_arm
+
     notes: list[str] = []
     model = compile_spec(read_mjcf_spec(path, notes=notes), path)
-    return arm_from_mjmodel(model, source=str(path), notes=notes)
+    arm = arm_from_mjmodel(model, source=str(path), notes=notes)
+    check_arm(arm, str(path))
+    return arm
 
 
 def load_arm(path: str | Path) -> ArmModel:

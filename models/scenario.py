@@ -32,7 +32,7 @@ from pathlib import Path
 from eqcheck.models import units
 from eqcheck.models.arm import PRISMATIC, ArmModel
 from eqcheck.models.errors import InputError, fmt, fmt_bytes, fmt_count
-from eqcheck.models.tomlread import Reader, load_toml
+from eqcheck.models.tomlread import Reader, check_number, load_toml
 
 TOP_KEYS = {"model", "units", "check", "case", "description", "name"}
 CHECK_KEYS = {"duration", "timestep", "tolerance"}
@@ -172,6 +172,9 @@ def load_scenario(path: str | Path, *, overrides: dict | None = None, arm_loader
             raise InputError(file, cr.field("model") if cr.has("model") else "model", f"the model {mpath.name} has no joints: nothing to "
                                                                  "check (a scenario needs a model with joints)")
         raw_q = cr.vector("q", None)
+        for i, (v, j) in enumerate(zip(raw_q, joints)):
+            kind, scale = ("length", L) if j.kind == PRISMATIC else ("angle", A)
+            check_number(file, f"{cr.field('q')}[{i}]", v, bound=(kind, scale))
         if len(raw_q) != len(joints):
             raise cr.error("q", f"has {len(raw_q)} values but the model {mpath.name} has {len(joints)} joints "
                                 f"{[j.name for j in joints]}")
@@ -192,6 +195,9 @@ def load_scenario(path: str | Path, *, overrides: dict | None = None, arm_loader
             raw = cr.vector("tau_claimed", None)
             if len(raw) != len(joints):
                 raise cr.error("tau_claimed", f"has {len(raw)} values but the model has {len(joints)} joints")
+            for i, (v, j) in enumerate(zip(raw, joints)):
+                check_number(file, f"{cr.field('tau_claimed')}[{i}]", v,
+                             bound=("force", 1.0) if j.kind == PRISMATIC else ("moment", L))
             tau_claimed = tuple(v * (1.0 if j.kind == PRISMATIC else L) for v, j in zip(raw, joints))
         loads = []
         for lr in cr.tables("load"):
@@ -201,12 +207,12 @@ def load_scenario(path: str | Path, *, overrides: dict | None = None, arm_loader
                 arm.locate(body)
             except ValueError as e:
                 raise lr.error("body", str(e)) from None
-            point = lr.vector("point", 3, None)
+            point = lr.vector("point", 3, None, bound=("length", L))
             loads.append(LoadSpec(
                 body=body,
                 point=None if point is None else tuple(x * L for x in point),
-                force=lr.vector("force", 3, [0.0, 0.0, 0.0]),
-                moment=tuple(x * L for x in lr.vector("moment", 3, [0.0, 0.0, 0.0])),
+                force=lr.vector("force", 3, [0.0, 0.0, 0.0], bound=("force", 1.0)),
+                moment=tuple(x * L for x in lr.vector("moment", 3, [0.0, 0.0, 0.0], bound=("moment", L))),
             ))
         opts = dict(defaults)
         for k in ("duration", "timestep", "tolerance"):

@@ -52,6 +52,7 @@ _ASSIGN = re.compile(r"^(?P<var>[A-Za-z_]\w*)\s*\.\s*(?P<array>[A-Za-z_]\w*)\s*\
                      r"(?P<fields>(?:\s*\.\s*[A-Za-z_]\w*)*)\s*=\s*(?P<value>.*)$")
 _VARNAME = re.compile(r"^%%%\s*VariableName\s*:\s*([A-Za-z_]\w*)\s*$")
 _VERSION = re.compile(r"Simscape\(TM\)\s*Multibody\(TM\)\s*version:\s*(\S+)")
+MAX_NESTING = 8  # struct(...) inside struct(...): the exporter writes at most 2 levels
 
 
 @dataclass(frozen=True)
@@ -171,6 +172,7 @@ class _Line:
     def __init__(self, file: str, number: int, text: str):
         self.file, self.lineno, self.text = file, number, text
         self.pos = 0
+        self.depth = 0  # struct(...) levels open at the cursor
 
     def error(self, message: str) -> InputError:
         shown = self.text.strip()
@@ -255,6 +257,15 @@ class _Line:
             out.append(self.number())
 
     def struct(self) -> dict:
+        if self.depth >= MAX_NESTING:
+            raise self.error(f"struct(...) nested more than {MAX_NESTING} levels deep (an export nests at most 2)")
+        self.depth += 1
+        try:
+            return self._struct_body()
+        finally:
+            self.depth -= 1
+
+    def _struct_body(self) -> dict:
         self.pos = self.text.index("(", self.pos) + 1
         out = {}
         self.skip_ws()

@@ -27,6 +27,7 @@ from eqcheck.models.transforms import inertia_matrix
 
 XML_LENGTH = {"meter": 1.0, "centimeter": 1e-2, "millimeter": 1e-3, "inch": 0.0254, "foot": 0.3048}
 XML_MASS = {"kilogram": 1.0, "gram": 1e-3, "pound": 0.45359237, "pound-mass": 0.45359237}
+MAX_NESTING = 256  # instances inside instances (sub-assemblies): far above any CAD assembly, below Python's recursion limit
 
 
 @dataclass(frozen=True, eq=False)
@@ -158,6 +159,9 @@ def read_import_xml(path: str | Path) -> ImportXml:
         name = el.get("name")
         uid = el.get("uid", name)
         where = "/".join((parent.path if parent else ()) + (str(name),))
+        if parent is not None and len(parent.path) >= MAX_NESTING:
+            raise InputError(file, f"Instance {'/'.join(parent.path[:3])}/.../{name}",
+                             f"instances nested more than {MAX_NESTING} levels deep")
         if not name:
             raise InputError(file, f"Instance {where}", "has no name")
         entity = el.get("entityUid")

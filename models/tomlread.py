@@ -12,14 +12,18 @@ from pathlib import Path
 from eqcheck.models.errors import InputError, fmt
 
 _MISSING = object()
+MAX_NESTING = 32  # arrays, inline tables and tables inside each other: no parameter file needs more than 4
 
 
 def load_toml(path: str | Path) -> dict:
-    """Parse a TOML file; a missing file or bad syntax is an InputError."""
+    """Parse a TOML file; a missing file, bad syntax or nesting deeper than `MAX_NESTING` is an InputError."""
     p = Path(path)
     try:
         with open(p, "rb") as fh:
-            return tomllib.load(fh)
+            data = tomllib.load(fh)
+    except RecursionError:  # tomllib recurses once per nested array or inline table
+        raise InputError(str(p), "", f"nested too deeply for a parameter file (more than {MAX_NESTING} levels of "
+                                     "arrays or tables)") from None
     except FileNotFoundError:
         raise InputError(str(p), "", "file not found") from None
     except IsADirectoryError:
@@ -28,6 +32,25 @@ def load_toml(path: str | Path) -> dict:
         raise InputError(str(p), "", f"not valid TOML: {e}") from None
     except UnicodeDecodeError as e:
         raise InputError(str(p), "", f"not UTF-8 text: {e}") from None
+    where = _too_deep(data)
+    if where is not None:
+        raise InputError(str(p), where, f"nested too deeply for a parameter file (more than {MAX_NESTING} levels of "
+                                        "arrays or tables)")
+    return data
+
+
+def _too_deep(data) -> str | None:
+    """The path of the first value nested deeper than `MAX_NESTING`, or None (iterative: no recursion)."""
+    stack = [(data, "", 0)]
+    while stack:
+        value, path, depth = stack.pop()
+        if depth > MAX_NESTING and isinstance(value, (dict, list)):
+            return path
+        if isinstance(value, dict):
+            stack.extend((v, f"{path}.{k}" if path else str(k), depth + 1) for k, v in value.items())
+        elif isinstance(value, list):
+            stack.extend((v, f"{path}[{i}]", depth + 1) for i, v in enumerate(value))
+    return None
 
 
 class Reader:
@@ -76,17 +99,22 @@ class Reader:
             raise self.error(key, f"must be true or false, got {fmt(v)}")
         return v
 
-    def number(self, key: str, default=_MISSING, *, positive=False, nonnegative=False, nonzero=False) -> float:
+    def number(self, key: str, default=_MISSING, *, positive=False, nonnegative=False, nonzero=False,
+               bound: tuple[str, float] | None = None) -> float:
+        """A number as written. ``bound``: (kind, SI factor of the file's unit), held to `models.bounds`."""
         v = self.raw(key, default)
         if v is None and default is None:
             return None
-        return check_number(self.file, self.field(key), v, positive=positive, nonnegative=nonnegative, nonzero=nonzero)
+        return check_number(self.file, self.field(key), v, positive=positive, nonnegative=nonnegative, nonzero=nonzero,
+                            bound=bound)
 
-    def vector(self, key: str, n: int | None = 3, default=_MISSING, *, nonzero=False) -> tuple[float, ...]:
+    def vector(self, key: str, n: int | None = 3, default=_MISSING, *, nonzero=False,
+               bound: tuple[str, float] | None = None) -> tuple[float, ...]:
+        """Numbers as written. ``bound``: (kind, SI factor of the file's unit), held to `models.bounds`."""
         if key not in self.table and default is not _MISSING:
             return None if default is None else tuple(float(x) for x in default)
         v = self.raw(key)
-        return check_vector(self.file, self.field(key), v, n, nonzero=nonzero)
+        return check_vector(self.file, self.field(key), v, n, nonzero=nonzero, bound=bound)
 
     def tables(self, key: str) -> list["Reader"]:
         """An array of tables ([[key]]); absent means empty."""
@@ -104,10 +132,25 @@ class Reader:
         return Reader(self.file, v, self.field(key))
 
 
-def check_number(file: str, field: str, v, *, positive=False, nonnegative=False, nonzero=False) -> float:
+def _bounded(file: str, field: str, v, bound) -> None:
+    """``v`` (in the file's unit, SI factor ``bound[1]``) within the bound of its kind ``bound[0]``."""
+    if bound is None:
+        return
+    from eqcheck.models.bounds import beyond
+
+    why = beyond(bound[0], float(v) * bound[1])
+    if why:
+        raise InputError(file, field, f"{fmt(v)} {why}")
+
+
+def check_number(file: str, field: str, v, *, positive=False, nonnegative=False, nonzero=False,
+                 bound: tuple[str, float] | None = None) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise InputError(file, field, f"must be a number, got {fmt(v)}")
-    x = float(v)
+    try:
+        x = float(v)
+    except OverflowError:  # a TOML integer beyond the float range
+        raise InputError(file, field, f"must be finite, got {fmt(v)}") from None
     if not math.isfinite(x):
         raise InputError(file, field, f"must be finite, got {fmt(v)}")
     if positive and x <= 0:
@@ -116,21 +159,19 @@ def check_number(file: str, field: str, v, *, positive=False, nonnegative=False,
         raise InputError(file, field, f"must not be negative, got {fmt(v)}")
     if nonzero and x == 0:
         raise InputError(file, field, f"must be nonzero, got {fmt(v)}")
+    _bounded(file, field, x, bound)
     return x
 
 
-def check_vector(file: str, field: str, v, n: int | None, *, nonzero=False) -> tuple[float, ...]:
+def check_vector(file: str, field: str, v, n: int | None, *, nonzero=False,
+                 bound: tuple[str, float] | None = None) -> tuple[float, ...]:
     if not isinstance(v, list):
         raise InputError(file, field, f"must be an array of {n or 'some'} numbers, got {fmt(v)}")
     if n is not None and len(v) != n:
         raise InputError(file, field, f"must have {n} values, got {len(v)}: {fmt(v)}")
     out = []
     for i, x in enumerate(v):
-        if isinstance(x, bool) or not isinstance(x, (int, float)):
-            raise InputError(file, f"{field}[{i}]", f"must be a number, got {fmt(x)}")
-        if not math.isfinite(float(x)):
-            raise InputError(file, f"{field}[{i}]", f"must be finite, got {fmt(x)}")
-        out.append(float(x))
+        out.append(check_number(file, f"{field}[{i}]", x, bound=bound))
     if nonzero and not any(out):
         raise InputError(file, field, f"must not be the zero vector, got {fmt(v)}")
     return tuple(out)

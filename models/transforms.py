@@ -16,15 +16,29 @@ def skew(v) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
+def unit_vector(v) -> np.ndarray:
+    """``v / |v|`` for any finite nonzero vector, without overflow or underflow.
+
+    Scaled by its largest component first: [1e308, 1e308, 0] and [0, 0, 1e-320]
+    are directions like any other (the plain norm overflows, or underflows to 0).
+    ValueError for a zero or non-finite vector.
+    """
+    a = np.asarray(v, float)
+    s = float(np.max(np.abs(a))) if a.size else 0.0
+    if not np.isfinite(s) or s == 0.0:
+        raise ValueError(f"not a direction (zero or non-finite): {a.tolist()}")
+    a = a / s
+    return a / np.linalg.norm(a)
+
+
 def axis_angle_to_mat(axis, angle: float) -> np.ndarray:
     """Rodrigues' formula. A zero axis with zero angle is the identity."""
     a = np.asarray(axis, float)
-    n = np.linalg.norm(a)
-    if n == 0.0:
+    if not np.any(a):
         if angle != 0.0:
             raise ValueError(f"axis: zero-length axis with nonzero angle {angle}")
         return np.eye(3)
-    k = skew(a / n)
+    k = skew(unit_vector(a))
     return np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * (k @ k)
 
 

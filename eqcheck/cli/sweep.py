@@ -75,6 +75,17 @@ def _numbers(text: str, n: tuple[int, ...], field: str, what: str) -> list[float
     return vals
 
 
+def _bounded(values, kind: str, scale: float, field: str, text: str):
+    """``values`` (in the option's unit, SI factor ``scale``) within `models.bounds` for ``kind``."""
+    from eqcheck.models.bounds import beyond
+
+    for v in values:
+        why = beyond(kind, v * scale)
+        if why:
+            raise _fail(field, f"{v:g} in {text!r} {why}")
+    return values
+
+
 def parse_grid(items, arm, *, angle_unit: str, length_unit: str) -> dict:
     """--grid strings -> {joint: (start, stop, step or None)} in SI."""
     kinds = {j.name: j.kind for j in arm.joints}
@@ -96,6 +107,7 @@ def parse_grid(items, arm, *, angle_unit: str, length_unit: str) -> dict:
             raise _fail("--grid", f"unit {unit!r} in {text!r} does not fit the {kinds[name]} joint {name!r}; "
                                   f"use one of {sorted(table)}")
         f = table[unit]
+        _bounded([float(x) for x in (a, b, c) if x is not None], "length" if prismatic else "angle", f, "--grid", text)
         start = float(a) * f
         joint = next(j for j in arm.joints if j.name == name)
         lim = joint.range if joint.range is not None or prismatic else (-math.pi, math.pi)
@@ -113,7 +125,7 @@ def parse_grid(items, arm, *, angle_unit: str, length_unit: str) -> dict:
 def _split_point(text: str, field: str, L: float):
     if "@" in text:
         head, _, pt = text.partition("@")
-        return head, tuple(v * L for v in _numbers(pt, (3,), field, "point"))
+        return head, tuple(v * L for v in _bounded(_numbers(pt, (3,), field, "point"), "length", L, field, text))
     return text, None
 
 
@@ -134,6 +146,8 @@ def parse_load(text: str, arm, *, length_unit: str):
     body = body.strip()
     _resolve(arm, body, "--load")
     v = _numbers(vec, (3, 6), "--load", f"force in {text!r}")
+    _bounded(v[:3], "force", 1.0, "--load", text)
+    _bounded(v[3:], "moment", L, "--load", text)
     moment = tuple(x * L for x in v[3:]) if len(v) == 6 else (0.0, 0.0, 0.0)
     return body, point, tuple(v[:3]), moment
 
@@ -168,6 +182,7 @@ def parse_payload(text: str, arm, *, length_unit: str):
         masses = tuple(float(x) for x in m0 + dm * np.arange(n))
     if min(masses) < 0:
         raise _fail("--payload", f"masses must be >= 0 kg, got {min(masses):g} in {text!r}")
+    _bounded((m0, masses[-1]), "mass", 1.0, "--payload", text)
     return body, point, masses
 
 
