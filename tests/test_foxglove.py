@@ -163,3 +163,173 @@ def test_the_schemas_refuse_what_foxglove_refuses(log_file):
     bad = copy.deepcopy(scene)
     bad["entities"][0]["cubes"] = [{"pose": line["pose"], "color": {"r": 1, "g": 0, "b": 0, "a": 1}}]
     assert not v.is_valid(bad)
+
+
+# ---------------------------------------------------------------------------------- the layout
+REPO = Path(__file__).resolve().parent.parent
+LAYOUT = REPO / "docs" / "foxglove" / "eqcheck-layout.json"
+SHIPPED_SCENARIO = REPO / "models" / "scenarios" / "seed_report.toml"
+# Foxglove's built-in panel types (foxglove/studio, packages/studio-base/src/panels/index.ts: `type` of each
+# PanelInfo): what a layout's panel ids ("<type>!<suffix>") may start with
+FOXGLOVE_PANEL_TYPES = {"3D", "DiagnosticStatusPanel", "DiagnosticSummary", "ImageViewPanel", "Indicator", "Gauge",
+                        "Teleop", "map", "Parameters", "Plot", "Publish", "RawMessages", "RosOut",
+                        "StateTransitions", "Table", "URDFViewer", "TopicGraph", "SourceInfo",
+                        "GlobalVariableSliderPanel", "NodePlayground", "Tab", "website"}
+_STEP = __import__("re").compile(r'\.(\w+)|\[:\]|\[(\d+)\]|\{(\w+)==("(?:[^"\\]|\\.)*"|-?\d+(?:\.\d+)?)\}')
+
+
+def _resolve(path: str, topics) -> tuple[str, str]:
+    """A message path's topic (the longest logged topic it starts with) and the rest."""
+    best = max((t for t in topics if path == t or path.startswith(t + ".")), key=len, default=None)
+    assert best is not None, f"{path}: no logged topic"
+    return best, path[len(best):]
+
+
+def _evaluate(rest: str, message) -> list:
+    """Evaluate the message-path subset the layout uses (.field, [:], [i], {field==value}) on a message."""
+    values, pos = [message], 0
+    while pos < len(rest):
+        m = _STEP.match(rest, pos)
+        assert m, f"unsupported message path syntax at {rest[pos:]!r}"
+        field, index, key, literal = m.groups()
+        if field is not None:
+            values = [v[field] for v in values if isinstance(v, dict) and field in v]
+        elif m.group(0) == "[:]":
+            values = [x for v in values if isinstance(v, list) for x in v]
+        elif index is not None:
+            values = [v[int(index)] for v in values if isinstance(v, list) and int(index) < len(v)]
+        else:
+            want = json.loads(literal)
+            values = [v for v in values if isinstance(v, dict) and v.get(key) == want]
+        pos = m.end()
+    return values
+
+
+def _panels(tree) -> list[str]:
+    if isinstance(tree, str):
+        return [tree]
+    assert set(tree) <= {"first", "second", "direction", "splitPercentage"} and tree["direction"] in ("row",
+                                                                                                       "column")
+    return _panels(tree["first"]) + _panels(tree["second"])
+
+
+@pytest.fixture(scope="module")
+def shipped_log(tmp_path_factory):
+    """A log of the shipped seed-report scenario (what `eqcheck run` writes by default), decoded by topic."""
+    from eqcheck.models.scenario import load_scenario
+    from eqcheck.sim.check import check_scenario
+    from eqcheck.sim.mcap_log import write_log
+
+    sc = load_scenario(SHIPPED_SCENARIO)
+    path = write_log(check_scenario(sc), scenario=sc, log_dir=tmp_path_factory.mktemp("seed"))
+    by_topic: dict = {}
+    for topic, schema, msg in _messages(path):
+        by_topic.setdefault(topic, (schema["title"], []))[1].append(msg)
+    return sc, path, by_topic
+
+
+def layout_problems(doc: dict, by_topic: dict) -> list[str]:
+    """What in a layout does not match a log: unknown panels, topics or message paths that are not there."""
+    out = []
+    for key in ("configById", "layout", "globalVariables", "userNodes", "playbackConfig"):
+        if key not in doc:
+            out.append(f"no {key}")
+    ids = _panels(doc["layout"])
+    if sorted(ids) != sorted(doc["configById"]):
+        out.append(f"panels in the tree {ids} != configured {list(doc['configById'])}")
+    for pid, cfg in doc["configById"].items():
+        kind = pid.split("!")[0]
+        if kind not in FOXGLOVE_PANEL_TYPES:
+            out.append(f"{pid}: no Foxglove panel type {kind!r}")
+        if kind == "3D":
+            for topic in cfg["topics"]:
+                if topic not in by_topic:
+                    out.append(f"{pid}: topic {topic} is not in the log")
+                elif by_topic[topic][0] not in ("foxglove.SceneUpdate", "foxglove.FrameTransforms"):
+                    out.append(f"{pid}: {topic} is {by_topic[topic][0]}, not a 3D topic")
+            parents = {t["parent_frame_id"] for title, msgs in by_topic.values() if title == "foxglove.FrameTransforms"
+                       for m in msgs for t in m["transforms"]}
+            if cfg["followTf"] not in parents:
+                out.append(f"{pid}: display frame {cfg['followTf']} is no frame of the log")
+            children = {t["child_frame_id"] for title, msgs in by_topic.values()
+                        if title == "foxglove.FrameTransforms" for m in msgs for t in m["transforms"]}
+            for topic, setting in cfg["topics"].items():
+                if setting.get("visible") and by_topic.get(topic, ("",))[0] == "foxglove.SceneUpdate":
+                    lost = {e["frame_id"] for m in by_topic[topic][1] for e in m["entities"]} - children
+                    if lost:
+                        out.append(f"{pid}: {topic} draws in frames no transform gives: {sorted(lost)[:3]}")
+        elif kind == "Plot":
+            for p in cfg["paths"]:
+                try:
+                    topic, rest = _resolve(p["value"], by_topic)
+                except AssertionError as e:
+                    out.append(f"{pid}: {e}")
+                    continue
+                for msg in by_topic[topic][1][:3]:
+                    vals = _evaluate(rest, msg)
+                    if len(vals) != 1 or not isinstance(vals[0], (int, float)) or isinstance(vals[0], bool):
+                        out.append(f"{pid}: {p['value']} gives {vals!r}, not one number")
+                        break
+        elif kind == "RawMessages":
+            if cfg["topicPath"] not in by_topic:
+                out.append(f"{pid}: topic {cfg['topicPath']} is not in the log")
+    return out
+
+
+def test_the_shipped_layout_opens_the_shipped_scenarios_log(shipped_log):
+    from eqcheck.report.foxglove import PANEL_TYPES
+
+    sc, _, by_topic = shipped_log
+    doc = json.loads(LAYOUT.read_text())
+    assert layout_problems(doc, by_topic) == []
+    kinds = {pid.split("!")[0] for pid in doc["configById"]}
+    assert kinds == set(PANEL_TYPES) == {"3D", "Plot", "RawMessages"}
+    three_d = next(c for p, c in doc["configById"].items() if p.startswith("3D!"))
+    first = sc.cases[0].name
+    assert {f"/{first}/tf", f"/{first}/scene"} <= {t for t, s in three_d["topics"].items() if s["visible"]}
+    plot = next(c for p, c in doc["configById"].items() if p.startswith("Plot!"))
+    values = [p["value"] for p in plot["paths"]]
+    joints = sc.arm(sc.cases[0]).joint_names
+    for j in joints:  # each joint's drift, by name, and the running max and the tolerance
+        assert f'/{first}/drift.joints[:]{{name=="{j}"}}.drift' in values
+    assert f"/{first}/drift.max_abs" in values and f"/{first}/drift.tolerance" in values
+
+
+def test_the_shipped_layout_is_what_the_code_makes():
+    """docs/foxglove/eqcheck-layout.json is `layout` of the shipped scenario's first case (regenerate it with
+    eqcheck.report.foxglove.layout_text(layout(SHIPPED_CASE, SHIPPED_JOINTS)) when the code changes)."""
+    from eqcheck.models.scenario import load_scenario
+    from eqcheck.report.foxglove import SHIPPED_CASE, SHIPPED_JOINTS, layout, layout_text
+
+    sc = load_scenario(SHIPPED_SCENARIO)
+    assert sc.cases[0].name == SHIPPED_CASE and tuple(sc.arm(sc.cases[0]).joint_names) == SHIPPED_JOINTS
+    assert LAYOUT.read_text() == layout_text(layout(SHIPPED_CASE, SHIPPED_JOINTS))
+
+
+def test_a_layout_for_any_case_of_a_log(shipped_log, tmp_path):
+    """write_layout: the P-R arm's ex2-p5 (a slider and a hinge) gets a layout that matches the log too."""
+    from eqcheck.report.foxglove import write_layout
+
+    _, path, by_topic = shipped_log
+    doc = json.loads(write_layout(path, "ex2-p5", tmp_path / "l.json").read_text())
+    assert layout_problems(doc, by_topic) == []
+    assert "/ex2-p5/scene" in json.dumps(doc) and "/ex1-p1/" not in json.dumps(doc)
+
+
+@pytest.mark.parametrize("damage", ["joint name", "topic", "panel type", "display frame"])
+def test_the_layout_check_catches_what_would_not_open(shipped_log, damage):
+    """Negative controls: a joint the log does not have, a topic it does not have, a panel Foxglove does not
+    have, a display frame that is not in the transforms."""
+    _, _, by_topic = shipped_log
+    doc = json.loads(LAYOUT.read_text())
+    cfg = doc["configById"]
+    if damage == "joint name":
+        cfg["Plot!eqcheck"]["paths"][0]["value"] = cfg["Plot!eqcheck"]["paths"][0]["value"].replace("joint1", "elbow")
+    elif damage == "topic":
+        cfg["RawMessages!eqcheck"]["topicPath"] = "/ex1-p1/joint_state"
+    elif damage == "panel type":
+        cfg["3D Panel!eqcheck"] = cfg.pop("3D!eqcheck")
+        doc["layout"]["first"] = "3D Panel!eqcheck"
+    else:
+        cfg["3D!eqcheck"]["followTf"] = "map"
+    assert layout_problems(doc, by_topic)
