@@ -51,6 +51,7 @@ class Units:
     force: float
     length_name: str = "m"
     angle_name: str = "rad"
+    mass_name: str = "kg"
 
 
 @dataclass(frozen=True)
@@ -104,7 +105,14 @@ def read_units(file: str, r: Reader | None) -> Units:
         torque = units.torque_factor(r.string("torque", f"N*{lname}"))
     except ValueError as e:
         raise r.error("torque", str(e)) from None
-    return Units(length, mass, angle, inertia, torque, force, lname, aname)
+    return Units(length, mass, angle, inertia, torque, force, lname, aname, mname)
+
+
+def file_units(path: str | Path) -> Units:
+    """The [units] of a CAD parameter file, read alone (the rest of the file is not validated here)."""
+    file = str(path)
+    top = Reader(file, load_toml(path))
+    return read_units(file, top.sub("units", None))
 
 
 def _rotation(r: Reader, u: Units) -> np.ndarray:

@@ -112,7 +112,8 @@ class CaseResult:
             "gravity": self.case.gravity,
             "loads": [
                 {"body": self.arm.bodies[ld.body].name, "point": list(ld.point), "force": list(ld.force),
-                 "moment": list(ld.moment)} for ld in self.loads
+                 "moment": list(ld.moment), "kind": spec.kind, "mass": spec.mass}
+                for spec, ld in zip(self.case.loads, self.loads)
             ],
             "tau_eq": list(self.tau_eq),
             "tau_recursive": list(self.tau_recursive),
@@ -189,8 +190,15 @@ class _Prepared:
 
 
 def resolve_loads(arm: ArmModel, case: CaseSpec) -> tuple[Load, ...]:
-    return tuple(resolve_load(arm, body_or_part=s.body, point=s.point, force=s.force, moment=s.moment)
-                 for s in case.loads)
+    """The case's loads as `Load` objects, in ``case.loads`` order (one each).
+
+    A payload's force is its weight, mass x the model's gravity vector (world axes),
+    and zero when the case has gravity off; from here on it is a load like any other
+    (both analytic methods, ``xfrc_applied``, the stiffness K, the log's wrenches).
+    """
+    gravity = arm.gravity if case.gravity else None
+    return tuple(resolve_load(arm, body_or_part=s.body, point=s.point, force=s.force_on_arm(gravity),
+                              moment=s.moment) for s in case.loads)
 
 
 def simulated_loads(arm: ArmModel, loads: tuple[Load, ...], load_xfrc: np.ndarray) -> tuple[Load, ...]:
@@ -275,7 +283,8 @@ def prepare_cases(cases, arm: ArmModel, cm: CheckModel) -> list[_Prepared]:
         for i, k in enumerate(ks):
             tau_mj, M, xfrc, load_xfrc = mj[i]
             out[k] = _Prepared(cases[k], arm, cm, model, loads_all[k], tau[i], tau_rec[i], reactions[i], tau_mj,
-                               scale[i], M, K[i], K_sim[i], xfrc, load_xfrc, list(cm.notes))
+                               scale[i], M, K[i], K_sim[i], xfrc, load_xfrc,
+                               list(cm.notes) + list(cases[k].notes))
     return out
 
 

@@ -55,9 +55,9 @@ def _load_specs(arm: ArmModel, result: SweepResult, payload_index: int) -> tuple
     out = [LoadSpec(arm.bodies[ld.body].name, ld.point, ld.force, ld.moment) for ld in spec.loads]
     if spec.payload is not None:
         m = float(spec.payload_masses[payload_index])
-        if m != 0.0:
-            f = tuple(m * g for g in arm.gravity)
-            out.append(LoadSpec(arm.bodies[spec.payload.body].name, spec.payload.point, f, (0.0, 0.0, 0.0)))
+        if m != 0.0:  # its weight follows the model's gravity (`LoadSpec.force_on_arm`)
+            out.append(LoadSpec(arm.bodies[spec.payload.body].name, spec.payload.point, (0.0, 0.0, 0.0),
+                                (0.0, 0.0, 0.0), mass=m))
     return tuple(out)
 
 

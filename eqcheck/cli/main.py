@@ -16,9 +16,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 from pathlib import Path
 
+from eqcheck.cli.options import LOAD_CONVENTION, add_pose_options
 from eqcheck.models.errors import InputError, OutputError
 
 EXIT_OK, EXIT_FAIL, EXIT_INPUT = 0, 1, 2
@@ -59,9 +61,41 @@ def _scenarios(paths: list[str]) -> list[Path]:
 
 
 def _load(paths, overrides=None):
-    from eqcheck.models.scenario import load_scenario
+    from eqcheck.models.scenario import is_model_file, load_scenario
 
-    return [load_scenario(p, overrides=overrides) for p in _scenarios(paths)]
+    out = []
+    for p in _scenarios(paths):
+        if is_model_file(p):
+            raise InputError(str(p), "", "is a model file, not a scenario: give a scenario file, or a pose with "
+                                         f"--q Q1,Q2,... (e.g. eqcheck run {p} --q 0,0)")
+        out.append(load_scenario(p, overrides=overrides))
+    return out
+
+
+POSE_OPTIONS = ("load", "payload", "angle_unit", "length_unit", "no_gravity")
+
+
+def _scenarios_of(args, overrides=None) -> list:
+    """The scenarios of `run` / `torques`: the scenario files, or one pose of a model file (--q)."""
+    if args.q is None:
+        for opt in POSE_OPTIONS:
+            if getattr(args, opt):
+                raise UsageError(f"--{opt.replace('_', '-')}: only with --q (a pose straight from a model file); "
+                                 "a scenario file says it in [[case.load]], [[case.payload]], [units], gravity")
+        return _load(args.scenario, overrides)
+    from eqcheck.cli.options import parse_load, parse_payload, parse_q
+    from eqcheck.models.scenario import is_model_file, pose_scenario
+
+    if len(args.scenario) != 1:
+        raise UsageError(f"--q: give exactly one model file (CAD .toml or MJCF .xml), got {len(args.scenario)}")
+    model = args.scenario[0]
+    if Path(model).is_file() and not is_model_file(model):
+        raise InputError(model, "--q", "is not a model file (a scenario has its own poses): give a CAD parameter "
+                                       "file (.toml) or MJCF (.xml) with --q")
+    payloads = [(pl.body, pl.point, pl.masses[0]) for pl in (parse_payload(t) for t in args.payload or ())]
+    return [pose_scenario(model, q=parse_q(args.q), angle_unit=args.angle_unit, length_unit=args.length_unit,
+                          loads=[parse_load(t) for t in args.load or ()], payloads=payloads,
+                          gravity=not args.no_gravity, **(overrides or {}))]
 
 
 def _progress(total: int, desc: str):
@@ -81,17 +115,42 @@ def _progress(total: int, desc: str):
     return update
 
 
+def _header(scenarios) -> dict:
+    """The top of a `--json` document: the version and what was checked (scenario file(s), or the model of a pose)."""
+    from eqcheck import __version__
+
+    files = [str(sc.path) for sc in scenarios if not sc.origin]
+    head = {"version": __version__, "scenario": files[0] if len(files) == 1 else (files or None)}
+    models = [str(c.model_path) for sc in scenarios if sc.origin for c in sc.cases]
+    if models:
+        head["model"] = models[0] if len(models) == 1 else models
+    return head
+
+
+def run_summary(cases: list[dict]) -> dict:
+    """{cases, passed, failed, undecided} of `run --json` case records (by their ``verdict`` when they have one)."""
+    def verdict(c):
+        v = c.get("verdict")
+        if isinstance(v, str):
+            return v
+        return "pass" if c.get("passed") else "fail"
+
+    kinds = [verdict(c) for c in cases]
+    return {"cases": len(cases), "passed": kinds.count("pass"), "failed": kinds.count("fail"),
+            "undecided": kinds.count("undecided")}
+
+
 def cmd_run(args) -> int:
     from eqcheck.sim.check import check_scenario
     from eqcheck.report.tables import case_table
 
     overrides = {"duration": args.duration, "timestep": args.timestep, "tolerance": args.tolerance}
-    scenarios = _load(args.scenario, overrides)
+    scenarios = _scenarios_of(args, overrides)
     if not args.no_log:
         from eqcheck.models.outfile import check_output_dir
 
         check_output_dir(args.log_dir)  # before the simulation, not after it
-    out = {"cases": []}
+    cases = []
     failed = False
     tables = []
     for sc in scenarios:
@@ -103,9 +162,10 @@ def cmd_run(args) -> int:
             path = write_log(results, scenario=sc, log_dir=Path(args.log_dir), decimate=args.log_every)
             results = [r.with_log(str(path)) for r in results]
         failed |= not all(r.passed for r in results)
-        out["cases"].extend(r.to_json() for r in results)
+        cases.extend(r.to_json() for r in results)
         tables.append(case_table(sc, results))
     if args.json:
+        out = {**_header(scenarios), "summary": run_summary(cases), "cases": cases}
         print(json.dumps(out, indent=1, allow_nan=False))
     else:
         print("\n\n".join(tables))
@@ -116,14 +176,16 @@ def cmd_torques(args) -> int:
     from eqcheck.sim.check import analytic_only
     from eqcheck.report.tables import torque_table
 
-    scenarios = _load(args.scenario)
-    out = {"cases": []}
+    scenarios = _scenarios_of(args)
+    cases = []
     tables = []
     for sc in scenarios:
         results = analytic_only(sc)
-        out["cases"].extend(_torques_json(r) for r in results)
+        cases.extend(_torques_json(r) for r in results)
         tables.append(torque_table(sc, results))
     if args.json:
+        singular = sum(any(s["singular"] for s in c["singularities"]) for c in cases)
+        out = {**_header(scenarios), "summary": {"cases": len(cases), "singular": singular}, "cases": cases}
         print(json.dumps(out, indent=1, allow_nan=False))
     else:
         print("\n\n".join(tables))
@@ -161,11 +223,14 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--timestep", type=float, default=0.001, help="simulation timestep in s (default 0.001)")
     b.set_defaults(func=cmd_build)
 
-    r = sub.add_parser("run", help="check equilibrium of scenario cases in MuJoCo",
+    r = sub.add_parser("run", help="check equilibrium of scenario cases (or of one pose: MODEL --q) in MuJoCo",
                        description="Apply analytic tau_eq (and any claimed torques) as constant actuator input, "
                                    "simulate headless, judge drift. Exit 0 if every analytic case passes, 1 if any "
-                                   "fails, 2 on bad input.")
-    r.add_argument("scenario", nargs="*", help="scenario files (default: the shipped seed-report scenarios)")
+                                   "fails, 2 on bad input. One pose straight from a model file: "
+                                   "eqcheck run MODEL --q Q1,Q2,... [--load ...] [--payload ...].",
+                       epilog=LOAD_CONVENTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    r.add_argument("scenario", nargs="*", metavar="SCENARIO|MODEL",
+                   help="scenario files (default: the shipped seed-report scenarios), or one model file with --q")
     r.add_argument("--duration", type=float, help="simulated time per case, s (overrides the scenario)")
     r.add_argument("--timestep", type=float, help="timestep, s (overrides the scenario)")
     r.add_argument("--tolerance", type=float, help="largest |q(t) - q0| allowed, rad or m (overrides the scenario)")
@@ -176,13 +241,18 @@ def build_parser() -> argparse.ArgumentParser:
                         "figures are over every step whatever is logged)")
     r.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
     r.add_argument("--json", action="store_true", help="print one JSON object (SI units) instead of the table")
+    add_pose_options(r)
     r.set_defaults(func=cmd_run)
 
     t = sub.add_parser("torques", help="analytic torques only (both methods, singularities, joint reactions)",
                        description="Compute tau_eq by the Jacobian and the recursive method, compare with "
-                                   "MuJoCo's inverse dynamics; no simulation.")
-    t.add_argument("scenario", nargs="*", help="scenario files (default: the shipped seed-report scenarios)")
+                                   "MuJoCo's inverse dynamics; no simulation. One pose straight from a model file: "
+                                   "eqcheck torques MODEL --q Q1,Q2,... [--load ...] [--payload ...].",
+                       epilog=LOAD_CONVENTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    t.add_argument("scenario", nargs="*", metavar="SCENARIO|MODEL",
+                   help="scenario files (default: the shipped seed-report scenarios), or one model file with --q")
     t.add_argument("--json", action="store_true", help="print one JSON object (SI units)")
+    add_pose_options(t)
     t.set_defaults(func=cmd_torques)
 
     for register in _extra_commands():
@@ -242,6 +312,19 @@ def _os_error_line(e: OSError) -> str:
     return where + reason(e)
 
 
+def _attach_negative_values(argv: list[str]) -> list[str]:
+    """``--q -30,60`` as ``--q=-30,60``: argparse would take a value starting with '-' for an option."""
+    out, k = [], 0
+    while k < len(argv):
+        if argv[k] == "--q" and k + 1 < len(argv) and re.match(r"-[\d.]", argv[k + 1]):
+            out.append(f"--q={argv[k + 1]}")
+            k += 2
+        else:
+            out.append(argv[k])
+            k += 1
+    return out
+
+
 def main(argv=None) -> int:
     """Run one command. Exit status 0/1 as the command says, 2 on bad input or an output that cannot be
     written (one line on stderr), 130 on SIGINT and 143 on SIGTERM (one line; nothing half-written is left)."""
@@ -249,6 +332,7 @@ def main(argv=None) -> int:
     import threading
 
     parser = build_parser()
+    argv = _attach_negative_values(sys.argv[1:] if argv is None else list(argv))
     try:
         args = parser.parse_args(argv)  # --help and --version print here
     except BrokenPipeError:

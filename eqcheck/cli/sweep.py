@@ -14,17 +14,24 @@ import re
 import sys
 from pathlib import Path
 
+from eqcheck.cli.options import LOAD_CONVENTION, parse_load as parse_load_text, parse_payload as parse_payload_text
+from eqcheck.cli.options import add_unit_options, unit_names
 from eqcheck.models import units
 from eqcheck.models.errors import InputError
 
 EXIT_OK, EXIT_FAIL = 0, 1
 DEFAULT_SAMPLES = 10_000
 
-HELP = """\
+HELP = f"""\
 Sweep the analytic equilibrium torques over a grid or random samples of the joint space
 (within the joint limits) and of a payload, report per joint the worst case against the
 motor (capacity = |rating x gear|, headroom = capacity - |tau|), save the headroom map to
 DIR (sweep.npz, sweep.png) and verify the K worst poses in MuJoCo.
+
+units: every number of --grid, --load and --payload is in --angle-unit / --length-unit, which
+  default to the model file's own units (a CAD file's [units] table; rad and m for MJCF).
+  Accepted: angles {unit_names("angle")}; lengths {unit_names("length")}. Masses are kg,
+  forces N, couples N*<length unit>. The table and the JSON say which units they use.
 
 poses:
   --grid JOINT=START:STOP:STEP[UNIT]   grid of one joint, both ends included (repeat per joint)
@@ -34,15 +41,19 @@ poses:
                                        default when no --grid is given: --samples 10000
   Joints not named by --grid: held at 0 (or the limit nearest 0) in a grid, sampled over their
   whole range with --samples. Unlimited revolute joints range over [-pi, pi].
-  UNIT: rad | deg (revolute), m | cm | mm | in | ft (prismatic); default --angle-unit / --length-unit
-  (rad and m), e.g. joint1=0:180:10deg or slide=0:0.4:0.05.
+  UNIT (optional, overrides the default): an angle unit for a revolute joint, a length unit
+  for a prismatic one, e.g. joint1=0:180:10deg or slide=0:0.4:0.05m.
 
-loads (world axes; points in the frame of BODY, a body or CAD part name, in --length-unit):
-  --load BODY:FX,FY,FZ[,MX,MY,MZ][@PX,PY,PZ]   a force (N) and couple (N*<length-unit>) in every pose;
-                                              point default: the body's centre of mass (repeatable)
-  --payload BODY:M0:M1:DM[@PX,PY,PZ]           a payload mass range in kg (both ends included), its
-                                              weight m * gravity at the point: one more sweep dimension
-  --payload BODY:M[@PX,PY,PZ]                  one payload mass
+loads (world axes; points in the frame of BODY, a body, CAD part or site name):
+  --load BODY:PX,PY,PZ:FX,FY,FZ[:MX,MY,MZ]     a force (N) and couple (N*<length unit>) in every
+  --load BODY:FX,FY,FZ[,MX,MY,MZ][@PX,PY,PZ]   pose (point 'com' or no @point: the body's centre
+                                              of mass); repeatable
+  --payload BODY:PX,PY,PZ:M0:M1:DM             a payload mass range in kg (both ends included), its
+  --payload BODY:M0:M1:DM[@PX,PY,PZ]           weight m * gravity at the point: one more sweep
+                                              dimension; BODY:M[@P] or BODY:P:M is one mass
+  A point farther than twice the arm's reach from its body gets a warning (a unit mistake?).
+
+{LOAD_CONVENTION}
 
 output: DIR/sweep.npz (named SI arrays: q, tau, capacity, headroom, utilisation, payload_mass,
   joint_names, grid_shape, axis_<joint>, worst_*), DIR/sweep.png (heat map for 2 swept joints
@@ -60,19 +71,6 @@ _UNIT = r"[A-Za-z]*"
 
 def _fail(field: str, message: str) -> InputError:
     return InputError("", field, message)
-
-
-def _numbers(text: str, n: tuple[int, ...], field: str, what: str) -> list[float]:
-    parts = [p.strip() for p in text.split(",")]
-    try:
-        vals = [float(p) for p in parts]
-    except ValueError:
-        raise _fail(field, f"{what}: expected {' or '.join(map(str, n))} comma-separated numbers, "
-                           f"got {text!r}") from None
-    if len(vals) not in n or not all(math.isfinite(v) for v in vals):
-        raise _fail(field, f"{what}: expected {' or '.join(map(str, n))} finite comma-separated numbers, "
-                           f"got {text!r}")
-    return vals
 
 
 def _bounded(values, kind: str, scale: float, field: str, text: str):
@@ -122,13 +120,6 @@ def parse_grid(items, arm, *, angle_unit: str, length_unit: str) -> dict:
     return out
 
 
-def _split_point(text: str, field: str, L: float):
-    if "@" in text:
-        head, _, pt = text.partition("@")
-        return head, tuple(v * L for v in _bounded(_numbers(pt, (3,), field, "point"), "length", L, field, text))
-    return text, None
-
-
 def _resolve(arm, body: str, field: str):
     try:
         arm.locate(body)
@@ -136,54 +127,31 @@ def _resolve(arm, body: str, field: str):
         raise _fail(field, str(e)) from None
 
 
+def _si_point(point, L: float):
+    return None if point is None else tuple(v * L for v in point)
+
+
 def parse_load(text: str, arm, *, length_unit: str):
-    """--load BODY:FX,FY,FZ[,MX,MY,MZ][@PX,PY,PZ] -> (body, point or None, force, moment) SI."""
-    L = units.LENGTH[length_unit]
-    head, point = _split_point(text, "--load", L)
-    body, sep, vec = head.partition(":")
-    if not sep or not body.strip():
-        raise _fail("--load", f"malformed {text!r}: expected BODY:FX,FY,FZ[,MX,MY,MZ][@PX,PY,PZ]")
-    body = body.strip()
-    _resolve(arm, body, "--load")
-    v = _numbers(vec, (3, 6), "--load", f"force in {text!r}")
-    _bounded(v[:3], "force", 1.0, "--load", text)
-    _bounded(v[3:], "moment", L, "--load", text)
-    moment = tuple(x * L for x in v[3:]) if len(v) == 6 else (0.0, 0.0, 0.0)
-    return body, point, tuple(v[:3]), moment
+    """--load (the forms of `eqcheck.cli.options.parse_load`) -> (body, point or None, force, moment) SI."""
+    L = units.factor("length", length_unit)
+    ld = parse_load_text(text, "--load")
+    _resolve(arm, ld.body, "--load")
+    if ld.point is not None:
+        _bounded(ld.point, "length", L, "--load", text)
+    _bounded(ld.force, "force", 1.0, "--load", text)
+    _bounded(ld.moment, "moment", L, "--load", text)
+    return ld.body, _si_point(ld.point, L), tuple(ld.force), tuple(x * L for x in ld.moment)
 
 
 def parse_payload(text: str, arm, *, length_unit: str):
-    """--payload BODY:M0:M1:DM[@P] or BODY:M[@P] -> (body, point or None, masses kg)."""
-    import numpy as np
-
-    from eqcheck.analysis.sweep import MAX_POSES
-
-    L = units.LENGTH[length_unit]
-    head, point = _split_point(text, "--payload", L)
-    m = re.fullmatch(rf"\s*([^:]+?)\s*:\s*({_NUM})(?::({_NUM}):({_NUM}))?\s*", head)
-    if not m:
-        raise _fail("--payload", f"malformed {text!r}: expected BODY:M0:M1:DM[@PX,PY,PZ] (kg) or BODY:M[@PX,PY,PZ]")
-    body, a, b, c = m.groups()
-    _resolve(arm, body, "--payload")
-    m0 = float(a)
-    if b is None:
-        masses = (m0,)
-    else:
-        m1, dm = float(b), float(c)
-        if not dm > 0:
-            raise _fail("--payload", f"mass step must be > 0, got {dm:g} kg in {text!r}")
-        if m1 < m0:
-            raise _fail("--payload", f"mass range {m0:g}..{m1:g} kg is empty in {text!r}")
-        ratio = (m1 - m0) / dm
-        if not ratio < MAX_POSES:  # counted before anything is allocated (also catches an overflowing ratio)
-            raise _fail("--payload", f"{m0:g}..{m1:g} kg in steps of {dm:g} kg is {ratio:.3g} masses, more than "
-                                     f"the {MAX_POSES:,} a sweep allows: use a larger mass step")
-        n = int(math.floor(ratio + 1e-9)) + 1
-        masses = tuple(float(x) for x in m0 + dm * np.arange(n))
-    if min(masses) < 0:
-        raise _fail("--payload", f"masses must be >= 0 kg, got {min(masses):g} in {text!r}")
-    _bounded((m0, masses[-1]), "mass", 1.0, "--payload", text)
-    return body, point, masses
+    """--payload BODY:PX,PY,PZ:M0:M1:DM, BODY:M0:M1:DM[@P] or BODY:M[@P] -> (body, point or None, masses kg)."""
+    L = units.factor("length", length_unit)
+    pl = parse_payload_text(text, "--payload", ranges=True)
+    _resolve(arm, pl.body, "--payload")
+    if pl.point is not None:
+        _bounded(pl.point, "length", L, "--payload", text)
+    _bounded((pl.masses[0], pl.masses[-1]), "mass", 1.0, "--payload", text)
+    return pl.body, _si_point(pl.point, L), pl.masses
 
 
 def _progress(total: int):
@@ -217,6 +185,7 @@ def cmd_sweep(args) -> int:
     from eqcheck.analysis.sweep import Payload, make_spec, sweep
     from eqcheck.analysis.wrench import resolve_load
     from eqcheck.models.mjcf import load_arm
+    from eqcheck.models.scenario import model_units, reach_warning
     from eqcheck.report.plots import plot_map, sweep_size
     from eqcheck.sim.sweep import save_npz, verify
 
@@ -240,22 +209,32 @@ def cmd_sweep(args) -> int:
 
         check_steps("", args.duration or DEFAULT_CHECK["duration"], args.timestep or DEFAULT_CHECK["timestep"],
                     nq=arm.nq)
+    own = model_units(model)
+    args.length_unit = args.length_unit or own[0]
+    args.angle_unit = args.angle_unit or own[1]
     ranges = parse_grid(args.grid, arm, angle_unit=args.angle_unit, length_unit=args.length_unit)
     samples = args.samples
     if samples is None and not any(v[1] > v[0] for v in ranges.values()):
         samples = DEFAULT_SAMPLES
     loads = []
     load_specs = []
-    for text in args.load or ():
+    warnings = []
+    for k, text in enumerate(args.load or ()):
         body, point, force, moment = parse_load(text, arm, length_unit=args.length_unit)
+        warnings.append(reach_warning(arm, body, point, where=f"--load {text}", length_unit=args.length_unit))
         loads.append(resolve_load(arm, body_or_part=body, point=point, force=force, moment=moment))
         load_specs.append({"body": body, "point": None if point is None else list(point), "force": list(force),
                            "moment": list(moment)})
     payload = None
     if args.payload:
         body, point, masses = parse_payload(args.payload, arm, length_unit=args.length_unit)
+        warnings.append(reach_warning(arm, body, point, where=f"--payload {args.payload}",
+                                      length_unit=args.length_unit))
         ld = resolve_load(arm, body_or_part=body, point=point, force=(0.0, 0.0, 0.0))
         payload = Payload(ld.body, ld.point, masses, body)
+    warnings = [w for w in warnings if w]
+    for w in warnings:
+        print(f"eqcheck sweep: warning: {w}", file=sys.stderr)
     spec = make_spec(arm, ranges, samples=samples, seed=args.seed, loads=tuple(loads), payload=payload)
     from eqcheck.models.outfile import check_output_dir, make_output_dir
 
@@ -301,6 +280,8 @@ def cmd_sweep(args) -> int:
         "beyond_capacity": over,
         "verification": [c.to_json() for c in checks],
         "files": {"npz": str(npz), "png": str(png)},
+        "units": {"angle": args.angle_unit, "length": args.length_unit, "note": "of the options; this JSON is SI"},
+        "warnings": warnings,
         "passed": passed,
     }
     if args.json:
@@ -362,13 +343,12 @@ def register(subparsers) -> None:
                    help="grid (or fixed value, or sampled range) of one joint; repeat per joint")
     p.add_argument("--samples", type=int, metavar="N", help="N random poses within the limits instead of a grid")
     p.add_argument("--seed", type=int, default=0, help="random seed for --samples (default 0)")
-    p.add_argument("--load", action="append", metavar="BODY:FX,FY,FZ[,MX,MY,MZ][@PX,PY,PZ]",
-                   help="a fixed external load in every pose (repeatable)")
-    p.add_argument("--payload", metavar="BODY:M0:M1:DM[@PX,PY,PZ]", help="payload mass range in kg at a point")
-    p.add_argument("--angle-unit", default="rad", choices=sorted(units.ANGLE),
-                   help="default unit of revolute --grid values and of displayed angles (default rad)")
-    p.add_argument("--length-unit", default="m", choices=sorted(units.LENGTH),
-                   help="default unit of prismatic --grid values, load points and couples (default m)")
+    p.add_argument("--load", action="append", metavar="BODY:PX,PY,PZ:FX,FY,FZ[:MX,MY,MZ]",
+                   help="a fixed load ON the arm in every pose (repeatable; forms and convention above)")
+    p.add_argument("--payload", metavar="BODY:PX,PY,PZ:M0:M1:DM",
+                   help="payload mass range in kg at a point (forms above)")
+    add_unit_options(p, angles="revolute --grid values and of displayed angles",
+                     lengths="prismatic --grid values, load points and couples")
     p.add_argument("--verify", type=int, default=5, metavar="K",
                    help="verify the K worst poses in MuJoCo (default 5; 0 skips the simulation)")
     p.add_argument("--duration", type=float, help="simulated time per verified pose, s (default 2)")

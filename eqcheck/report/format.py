@@ -34,12 +34,16 @@ def slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("_") or "case"
 
 
-def load_names(case_notes, loads) -> list[str]:
-    """Display names of a case's loads: the notes' names where given, else F1, F2 ... / M1, M2 ..."""
-    names, nf, nm = [], 0, 0
+def load_names(case_notes, loads, specs=()) -> list[str]:
+    """Display names of a case's loads: the notes' names where given, else F1, F2 ... / M1, M2 ...,
+    payload1, payload2 ... for the payloads among ``specs`` (the case's `LoadSpec` list, aligned)."""
+    names, nf, nm, npay = [], 0, 0, 0
     for k, ld in enumerate(loads):
         if case_notes and k < len(case_notes.loads):
             names.append(case_notes.loads[k])
+        elif k < len(specs) and specs[k].kind == "payload":
+            npay += 1
+            names.append(f"payload{npay}")
         elif any(ld.force):
             nf += 1
             names.append(f"F{nf}")

@@ -305,7 +305,8 @@ def _case_section(e: Entry, v: CaseView, r, figures: Figures, C, M, cid: CaseId)
             pt = "centre of mass" if v.point[k] is None else "(" + ", ".join(fq(x) for x in v.point[k]) + ")"
             f = "(" + ", ".join(fq(x) for x in ld.force) + ")"
             m = "(" + ", ".join(fq(x / sc.length) for x in ld.moment) + ")"
-            out.append(f"| {md.text(v.load_names[k])} | {md.text(spec.body)} | {pt} | {f} | {m} |")
+            on = md.text(spec.body) + ("" if spec.kind == "force" else f" (payload {fq(spec.mass)} kg: its weight)")
+            out.append(f"| {md.text(v.load_names[k])} | {on} | {pt} | {f} | {m} |")
         out.append("")
     else:
         out += ["No external loads" + (": gravity only." if r.case.gravity else "."), ""]

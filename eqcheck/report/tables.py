@@ -57,7 +57,7 @@ def singularity_flags(r) -> list[dict]:
 
 def case_table(sc: Scenario, results) -> str:
     """The `run` table: one block per case."""
-    lines = [f"{sc.path}  (q in {sc.angle_unit}/{sc.length_unit}, torques in N*{sc.length_unit} / N)"]
+    lines = [f"{sc.title}  (q in {sc.angle_unit}/{sc.length_unit}, torques in N*{sc.length_unit} / N)"]
     npass = sum(r.passed for r in results)
     for r in results:
         arm = r.arm
@@ -93,7 +93,7 @@ def case_table(sc: Scenario, results) -> str:
 
 def torque_table(sc: Scenario, results) -> str:
     """The `torques` table: both methods, MuJoCo, singularity flags, joint reactions."""
-    lines = [f"{sc.path}  (torques in N*{sc.length_unit} / N, reaction forces N, moments N*{sc.length_unit})"]
+    lines = [f"{sc.title}  (torques in N*{sc.length_unit} / N, reaction forces N, moments N*{sc.length_unit})"]
     for r in results:
         arm = r.arm
         lines.append("")

@@ -238,7 +238,7 @@ def case_view(sc: Scenario, r, notes: Notes | None) -> CaseView:
 
     # loads: points, names, levers, Jacobians
     points, levers, x_for, jacs = [], [], [], []
-    names = load_names(cn, r.loads)
+    names = load_names(cn, r.loads, r.case.loads)
     for spec, ld in zip(case.loads, r.loads):
         points.append(None if spec.point is None else [x / L for x in spec.point])
         _, ppos, prot = arm.locate(spec.body)

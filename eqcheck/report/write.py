@@ -58,7 +58,7 @@ def pose_jobs(entries: list[Entry], out_dir: Path) -> tuple[list, dict]:
         for r in e.results:
             key = ids[r.case.name].key
             cn = e.notes.cases.get(r.case.name) if e.notes else None
-            names = load_names(cn, r.loads)
+            names = load_names(cn, r.loads, r.case.loads)
             marks = tuple(LoadMark(ld.body, tuple(ld.point), tuple(ld.force), tuple(ld.moment), n)
                           for ld, n in zip(r.loads, names))
             pri = is_prismatic(r.arm)

@@ -97,8 +97,8 @@ class CaseContext:
         self.wrenches = json_bytes({"timestamp": {"sec": 0, "nsec": 0}, "loads": [
             {"body": arm.bodies[ld.body].name, "mujoco_body": r.mujoco_bodies[ld.body], "point_body": list(ld.point),
              "point_world": p.tolist(), "force": list(ld.force), "moment": list(ld.moment),
-             "xfrc_applied": {"force": x[:3].tolist(), "torque": x[3:].tolist()}}
-            for ld, x, p in zip(r.loads, self.xfrc, self.load_points0)]})
+             "xfrc_applied": {"force": x[:3].tolist(), "torque": x[3:].tolist()}, "kind": s.kind, "mass": s.mass}
+            for s, ld, x, p in zip(r.case.loads, r.loads, self.xfrc, self.load_points0)]})
 
 
     def frame_columns(self, label: str) -> list:
@@ -122,8 +122,8 @@ class CaseContext:
         return [{"body": arm.bodies[ld.body].name, "body_index": ld.body, "mujoco_body": r.mujoco_bodies[ld.body],
                  "point_body": list(ld.point), "point_world_q0": p.tolist(),
                  "force": list(ld.force), "moment": list(ld.moment),
-                 "xfrc_applied": {"force": x[:3].tolist(), "torque": x[3:].tolist()}}
-                for ld, x, p in zip(r.loads, self.xfrc, self.load_points0)]
+                 "xfrc_applied": {"force": x[:3].tolist(), "torque": x[3:].tolist()}, "kind": s.kind, "mass": s.mass}
+                for s, ld, x, p in zip(r.case.loads, r.loads, self.xfrc, self.load_points0)]
 
 
 def case_kinematics(contexts) -> None:

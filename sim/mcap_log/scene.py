@@ -181,12 +181,16 @@ def _scene_text(ctx: CaseContext, cache: dict) -> str:
                                     "orientation": dict(zip("xyzw", map(float, rel)))},
                            "shaft_length": 0.7 * length, "shaft_diameter": 0.01 * L0, "head_length": 0.3 * length,
                            "head_diameter": 0.03 * L0, "color": _color(0.5, 0.2, 0.8)})
+        spec = r.case.loads[i]
+        what = f"payload {spec.mass:.4g} kg" if spec.kind == "payload" else "load"
         texts.append({"pose": _IDENTITY, "billboard": True, "font_size": 14.0, "scale_invariant": True,
                       "color": _color(0.85, 0.1, 0.1),
-                      "text": f"load {i} on {arm.bodies[ld.body].name}: |F| = {f:.4g} N, |M| = {m:.4g} N m"})
-        entities.append(_entity(f"{_RUN_PREFIX}/load{i}", f"load{i}",
-                                {"case": r.case.name, "run": _RUN_LABEL, "body": arm.bodies[ld.body].name,
-                                 "force_N": list(ld.force), "moment_Nm": list(ld.moment)},
+                      "text": f"{what} {i} on {arm.bodies[ld.body].name}: |F| = {f:.4g} N, |M| = {m:.4g} N m"})
+        meta = {"case": r.case.name, "run": _RUN_LABEL, "body": arm.bodies[ld.body].name,
+                "force_N": list(ld.force), "moment_Nm": list(ld.moment), "kind": spec.kind}
+        if spec.kind == "payload":
+            meta["mass_kg"] = spec.mass
+        entities.append(_entity(f"{_RUN_PREFIX}/load{i}", f"load{i}", meta,
                                 arrows=arrows, texts=texts))
     loads = json_text(entities)[1:-1]
     body_text = bodies.replace(json_text(_CASE_NAME), json_text(r.case.name))

@@ -120,6 +120,10 @@ SCHEMAS = {
                     "body": {"type": "string"}, "mujoco_body": {"type": "integer"},
                     "point_body": _ARRAY3N, "point_world": _ARRAY3N, "force": _ARRAY3N, "moment": _ARRAY3N,
                     "xfrc_applied": {"type": "object", "properties": {"force": _ARRAY3N, "torque": _ARRAY3N}},
+                    "kind": {"type": "string", "enum": ["force", "payload"],
+                             "description": "force: a given force and couple; payload: a mass whose weight "
+                                            "(mass x gravity, zero with gravity off) is the force"},
+                    "mass": {"type": ["number", "null"], "description": "payload mass, kg (null for a force)"},
                 },
                 "required": ["body", "point_world", "force", "moment", "xfrc_applied"]}},
         },
