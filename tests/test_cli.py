@@ -181,9 +181,9 @@ def test_sweep_defaults_to_the_model_units_and_lists_exactly_the_accepted_units(
     # 200 read as metres: a warning on stderr and in the JSON, the sweep still runs
     assert metres["payload"]["point"] == pytest.approx([200, 0, 0.0291])
     assert "far beyond the arm" in err_m and metres["warnings"] and "far beyond the arm" in metres["warnings"][0]
+    # the units --help lists are the ones accepted: tests/test_plots.py::test_sweep_help_lists_the_units_it_accepts
+    # (the UNIT line); the options' choices are the unit tables
     with pytest.raises(SystemExit):
         main(["sweep", "--help"])
-    text = capsys.readouterr().out
-    angles = re.search(r"Accepted: angles ([^;]+);", text).group(1).split(" | ")
-    lengths = re.search(r"lengths ([^.]+)\.", text).group(1).split(" | ")
-    assert sorted(angles) == sorted(units.ANGLE) and sorted(lengths) == sorted(units.LENGTH)
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"{{{','.join(sorted(units.LENGTH))}}}" in text and f"{{{','.join(sorted(units.ANGLE))}}}" in text

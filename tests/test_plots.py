@@ -230,10 +230,10 @@ def test_zero_headroom_contour_has_a_legend_entry(rated_model):
 
 
 def test_sweep_table_gives_q_in_the_units_of_the_map(rated_model, tmp_path, capsys):
-    """Default --angle-unit rad: the map's axes are in deg, and so are the table's poses (j2's worst at
+    """--angle-unit rad: the map's axes are in deg, and so are the table's poses (j2's worst at
     q = (55, -55) deg, not (0.9599, -0.9599))."""
     assert main(["sweep", str(rated_model), "--grid", "j1=0:180:5deg", "--grid", "j2=-90:90:5deg", "--verify", "0",
-                 "-o", str(tmp_path)]) == 1  # j1 is beyond its capacity somewhere
+                 "--angle-unit", "rad", "--length-unit", "m", "-o", str(tmp_path)]) == 1  # j1 beyond its capacity
     out = capsys.readouterr().out
     assert "q in deg / m (as on the map's axes)" in out
     row = next(ln for ln in out.splitlines() if ln.startswith("j2 "))

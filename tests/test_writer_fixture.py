@@ -93,6 +93,27 @@ def same_value(a, b, where: str = "") -> None:
         assert type(a) is type(b) and a == b, f"{where}: {a!r} != {b!r}"
 
 
+# What was added to the log since the fixture was written (extensions: nothing renamed or removed). They are
+# taken out of today's log before the comparison, so that everything the first writer wrote is still compared.
+# Issue 14: each load says whether it is a force or a payload (kind, payload mass) in the wrenches messages,
+# the scene's load entities and the case metadata (the schemas are compared with SCHEMAS below).
+LOAD_EXTENSIONS = ("kind", "mass")
+SCENE_EXTENSIONS = ("kind", "mass_kg")
+
+
+def without_extensions(obj):
+    """``obj`` (decoded JSON) with the keys added since the fixture removed (see LOAD_EXTENSIONS)."""
+    if isinstance(obj, dict):
+        if "xfrc_applied" in obj and "force" in obj:  # a load record
+            obj = {k: v for k, v in obj.items() if k not in LOAD_EXTENSIONS}
+        if isinstance(obj.get("metadata"), list) and str(obj.get("id", "")).startswith("load"):  # a load entity
+            obj = dict(obj, metadata=[m for m in obj["metadata"] if m.get("key") not in SCENE_EXTENSIONS])
+        return {k: without_extensions(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [without_extensions(v) for v in obj]
+    return obj
+
+
 @pytest.fixture(scope="module")
 def pinned():
     from eqcheck.models.scenario import load_scenario
@@ -125,13 +146,13 @@ def test_log_content_is_what_the_first_writer_wrote(pinned, decimate, tmp_path):
     assert len(got["messages"]) == len(want["messages"])
     for k, (g, w) in enumerate(zip(got["messages"], want["messages"])):
         assert g[:4] == w[:4], f"message {k}: topic, times, sequence {g[:4]} != {w[:4]}"
-        same_value(json.loads(g[4]), json.loads(w[4]), f"message {k} ({w[0]})")
+        same_value(without_extensions(json.loads(g[4])), json.loads(w[4]), f"message {k} ({w[0]})")
     assert [m[0] for m in got["metadata"]] == [m[0] for m in want["metadata"]]
     for (name, g), (_, w) in zip(got["metadata"], want["metadata"]):
         assert list(g) == list(w)
         for key in g:
             if key not in VOLATILE:
-                same_value(json.loads(g[key]), json.loads(w[key]), f"metadata {name}.{key}")
+                same_value(without_extensions(json.loads(g[key])), json.loads(w[key]), f"metadata {name}.{key}")
     assert got["chunks"] >= 1
 
 

@@ -30,8 +30,7 @@ DIR (sweep.npz, sweep.png) and verify the K worst poses in MuJoCo.
 
 units: every number of --grid, --load and --payload is in --angle-unit / --length-unit, which
   default to the model file's own units (a CAD file's [units] table; rad and m for MJCF).
-  Accepted: angles {unit_names("angle")}; lengths {unit_names("length")}. Masses are kg,
-  forces N, couples N*<length unit>. The table and the JSON say which units they use.
+  Masses are kg, forces N, couples N*<length unit>. The table and the JSON say which units they use.
 
 poses:
   --grid JOINT=START:STOP:STEP[UNIT]   grid of one joint, both ends included (repeat per joint)
@@ -41,8 +40,8 @@ poses:
                                        default when no --grid is given: --samples 10000
   Joints not named by --grid: held at 0 (or the limit nearest 0) in a grid, sampled over their
   whole range with --samples. Unlimited revolute joints range over [-pi, pi].
-  UNIT (optional, overrides the default): an angle unit for a revolute joint, a length unit
-  for a prismatic one, e.g. joint1=0:180:10deg or slide=0:0.4:0.05m.
+  UNIT: {unit_names("angle")} (revolute), {unit_names("length")} (prismatic); optional, default
+  --angle-unit / --length-unit (the model file's), e.g. joint1=0:180:10deg or slide=0:0.4:0.05m.
 
 loads (world axes; points in the frame of BODY, a body, CAD part or site name):
   --load BODY:PX,PY,PZ:FX,FY,FZ[:MX,MY,MZ]     a force (N) and couple (N*<length unit>) in every
