@@ -461,60 +461,47 @@ def test_rotation_to_foxglove_quaternion():
         np.testing.assert_allclose(rot[:, 0], np.asarray(v) / np.linalg.norm(v), atol=1e-12)
 
 
-# -- the batch writer: byte for byte what mcap's own Writer writes ---------------------------------------------------
-def _write_both(messages, calls, **options):
-    """The same file through Writer.add_message per message and through BatchWriter.add_messages in batches."""
-    import io
+# -- the JSON encoder: floats read back bit for bit, non-finite values as null -------------------------------------
+def test_json_floats_round_trip_bit_for_bit():
+    """orjson's shortest float text reads back as the same double for every kind of double: random bit patterns
+    over all exponents, subnormals, the extremes, -0.0; NaN and Infinity are null (the log's contract)."""
+    import struct
 
-    from mcap.writer import CompressionType, Writer
+    from eqcheck.sim.mcap_log.text import json_bytes
 
-    from eqcheck.sim.mcap_log.batch_writer import batch_writer_class
+    rng = np.random.default_rng(11)
+    x = rng.integers(0, 2**64, size=300_000, dtype=np.uint64).view(np.float64)
+    x = x[np.isfinite(x)]
+    sub = rng.integers(1, 2**52, size=50_000, dtype=np.uint64).view(np.float64)  # every subnormal exponent
+    tiny = np.finfo(float).smallest_subnormal
+    edges = np.array([0.0, -0.0, tiny, -tiny, np.finfo(float).smallest_normal, np.nextafter(np.finfo(float).smallest_normal, 0),
+                      np.finfo(float).max, -np.finfo(float).max, np.finfo(float).eps, 1e-5, 1e16, 1e22, 1e21, 0.1, 1 / 3,
+                      2.0**53, 2.0**53 + 2, 123456789012345.0])
+    x = np.concatenate([x, sub, -sub, edges])
+    for encoded in (json_bytes(x), json_bytes(x.tolist())):  # a numpy array and plain floats
+        back = json.loads(encoded)
+        assert all(type(v) is float for v in back), "every double is written as a JSON number with a fraction or exponent"
+        assert np.array_equal(np.array(back).view(np.uint64), x.view(np.uint64))
+    assert struct.pack("<d", json.loads(json_bytes(-0.0))) == struct.pack("<d", -0.0)
+    # non-finite: null, in arrays, lists, dicts and numpy scalars alike
+    bad = [np.nan, np.inf, -np.inf]
+    assert json.loads(json_bytes(bad)) == [None] * 3
+    assert json.loads(json_bytes(np.array(bad))) == [None] * 3
+    assert json.loads(json_bytes({"a": np.float64(np.nan), "b": np.float32(1.5), "c": np.int64(3)})) == {
+        "a": None, "b": 1.5, "c": 3}
+    assert b"NaN" not in json_bytes(bad) and b"Infinity" not in json_bytes(np.array(bad))
+    # negative control: Python's repr text of a float is another spelling of the same value, never another value
+    assert json_bytes(1e-5) == b"0.00001" and json.loads(json_bytes(1e-5)) == 1e-5
+    # what orjson refuses (an int beyond 64 bits, a non-contiguous array) still becomes JSON
+    assert json.loads(json_bytes({"n": 2**70, "a": np.arange(6.0)[::2]})) == {"n": 2**70, "a": [0.0, 2.0, 4.0]}
 
-    out = []
-    for batch in (False, True):
-        buf = io.BytesIO()
-        w = (batch_writer_class() if batch else Writer)(buf, compression=CompressionType.ZSTD, enable_crcs=True,
-                                                       enable_data_crcs=True, **options)
-        w.start(profile="", library="test")
-        sid = w.register_schema("s", "jsonschema", b"{}")
-        for c in range(7):
-            w.register_channel(f"/c{c}", "json", sid, {"k": str(c)})
-        for kind, lo, hi in calls:
-            part = messages[lo:hi]
-            if kind == "meta":
-                w.add_metadata("m", {"a": "b"})
-            elif batch and kind == "batch":
-                w.add_messages([m[0] for m in part], [m[1] for m in part], [m[2] for m in part],
-                               [m[3] for m in part])
-            else:
-                for c, t, s, d in part:
-                    w.add_message(c, t, d, t, s)
-        w.finish()
-        out.append(buf.getvalue())
-    return out
 
+def test_writer_uses_only_mcap_public_api():
+    """No private attribute of mcap's Writer (``_Writer__...``) is touched anywhere in the package."""
+    import re
 
-def test_batch_writer_writes_what_add_message_writes():
-    from mcap.reader import make_reader
+    import eqcheck.sim.mcap_log as pkg
 
-    rng = np.random.default_rng(7)
-    n = 3000
-    times = np.sort(rng.integers(0, 10**9, n))
-    times[100:120] = times[100]  # ties
-    messages = [(int(rng.integers(1, 8)), int(t), int(rng.integers(0, 2**32)), bytes(rng.integers(32, 127, int(
-        rng.integers(0, 300))).astype(np.uint8))) for t in times]
-    messages[1500] = (3, messages[1500][1], 0, b"x" * 5000)  # one message larger than a chunk
-    calls = [("batch", 0, 1000), ("single", 1000, 1010), ("meta", 0, 0), ("batch", 1010, 2000),
-             ("single", 2000, 2001), ("batch", 2001, n)]
-    plain, batched = _write_both(messages, calls, chunk_size=4096)
-    assert batched == plain
-    import io
-
-    summary = make_reader(io.BytesIO(batched), validate_crcs=True).get_summary()
-    assert len(summary.chunk_indexes) > 20 and summary.statistics.message_count == n
-    got = [(ch.id, m.log_time, m.sequence, m.data)
-           for _, ch, m in make_reader(io.BytesIO(batched), validate_crcs=True).iter_messages(log_time_order=False)]
-    assert got == messages
-    # without chunks (the batch path needs the chunk builder) it falls back to add_message: the same file again
-    plain, batched = _write_both(messages[:200], [("batch", 0, 200)], use_chunking=False)
-    assert batched == plain
+    for path in Path(pkg.__file__).parent.glob("*.py"):
+        text = path.read_text()
+        assert not re.search(r"_Writer__|__chunk_builder|record_writer|message_indices", text), path.name

@@ -6,8 +6,10 @@ and ``7``: every message (topic, log and publish time, sequence, payload text) i
 metadata record, the schemas and the attachments' names. The writer of today (mcap's public
 ``Writer`` API) must write the same: the same records in the same order, every message payload
 decoding to exactly the same JSON values (floats bit for bit, ``null`` where they were null), and
-the same bytes where the text format did not change; metadata values the same except the ones that
-name the moment or the machine (``created_utc``, file paths, versions).
+the same bytes where the text format did not change (the per-step topics, whose floats are still
+Python's ``repr``; metadata, scene and wrenches are orjson's since issue 15: ``0.00001`` where
+``repr`` wrote ``1e-05``, the same double); metadata values the same except the ones that name the
+moment or the machine (``created_utc``, file paths, versions).
 
 The fixture pins the simulation's output through ``fingerprint``: a hash of every array the writer
 reads (trajectories, verdicts, loads, the forward kinematics of the logged poses). A MuJoCo or numpy
@@ -29,6 +31,7 @@ import pytest
 
 FIXTURES = Path(__file__).parent / "fixtures_logs"
 FIXTURE = FIXTURES / "writer_v1.json.gz"
+SAME_TEXT = {"joint_states", "drift", "tf"}  # per-step messages: their text format did not change (Python repr)
 VOLATILE = {"created_utc", "scenario_file", "model_file", "mujoco_version", "mcap_version", "eqcheck_version"}
 
 
@@ -147,6 +150,8 @@ def test_log_content_is_what_the_first_writer_wrote(pinned, decimate, tmp_path):
     for k, (g, w) in enumerate(zip(got["messages"], want["messages"])):
         assert g[:4] == w[:4], f"message {k}: topic, times, sequence {g[:4]} != {w[:4]}"
         same_value(without_extensions(json.loads(g[4])), json.loads(w[4]), f"message {k} ({w[0]})")
+        if w[0].rsplit("/", 1)[1] in SAME_TEXT:
+            assert g[4] == w[4], f"message {k} ({w[0]}): the text changed"
     assert [m[0] for m in got["metadata"]] == [m[0] for m in want["metadata"]]
     for (name, g), (_, w) in zip(got["metadata"], want["metadata"]):
         assert list(g) == list(w)

@@ -325,6 +325,14 @@ def _attach_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
+def _headless() -> None:
+    """This process never draws with OpenGL (pictures are made in a child process, `eqcheck.report.render`, with
+    its own MUJOCO_GL): MuJoCo is imported without a GL backend (no GLFW import and library search, ~60 ms of
+    every command's start), unless the user chose one."""
+    if "mujoco" not in sys.modules:
+        os.environ.setdefault("MUJOCO_GL", "disable")
+
+
 def main(argv=None) -> int:
     """Run one command. Exit status 0/1 as the command says, 2 on bad input or an output that cannot be
     written (one line on stderr), 130 on SIGINT and 143 on SIGTERM (one line; nothing half-written is left)."""
@@ -337,6 +345,7 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)  # --help and --version print here
     except BrokenPipeError:
         return _closed_pipe()
+    _headless()
     previous = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _on_sigterm)

@@ -32,9 +32,10 @@ Logged steps (`log_steps`): ``decimate="auto"`` (the default, and ``eqcheck run`
 about 25 evenly spaced frames per run plus the first steps at doubling spacing;
 an integer N every N-th step (1: every step). Times are simulated time in integer
 nanoseconds, t = 0 == 0 ns (the Unix epoch), never the wall clock
-(`analysis.drift_log.TIME_EPOCH`). Messages are JSON (floats written with
-``repr``, so they read back bit for bit; non-finite values as ``null``); schemas
-are JSON Schema. Metadata records ``eqcheck.run`` and ``eqcheck.case`` (JSON
+(`analysis.drift_log.TIME_EPOCH`). Messages are JSON (floats in a shortest text that
+reads back bit for bit: Python's ``repr`` in the per-step topics, orjson's in the
+metadata, scene and wrenches; non-finite values as ``null``); schemas are JSON
+Schema. The file is written through mcap's public ``Writer`` API only. Metadata records ``eqcheck.run`` and ``eqcheck.case`` (JSON
 strings) hold everything `analysis.drift_log` needs to redo the linear analysis
 without MuJoCo; the scenario and model files are attached. Nothing here compiles
 or steps a MuJoCo model: every model fact comes from the `sim.check.CaseResult`.

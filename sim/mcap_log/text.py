@@ -7,6 +7,7 @@ import json
 import math
 
 import numpy as np
+import orjson
 from eqcheck.analysis import drift_log as L
 
 
@@ -127,15 +128,32 @@ def qf(s: str) -> str:
     return _q(s).replace("%", "%%")
 
 
-_ENCODE = json.JSONEncoder(allow_nan=False, separators=(",", ":")).encode  # one encoder for every value
+_ENCODE = json.JSONEncoder(allow_nan=False, separators=(",", ":")).encode  # the fallback for what orjson refuses
+_ORJSON = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
 
 
-def json_text(obj) -> str:
-    try:  # plain values directly; numpy values, NaN and Infinity through L.jsonable (non-finite -> null)
-        return _ENCODE(obj)
-    except (TypeError, ValueError):
-        return _ENCODE(L.jsonable(obj))
+def _plain(x):
+    """orjson's ``default``: numpy scalars and arrays it does not take directly, as Python values."""
+    if isinstance(x, (np.generic, np.ndarray)):
+        return x.tolist()
+    raise TypeError(f"not JSON: {type(x).__name__}")
 
 
 def json_bytes(obj) -> bytes:
-    return json_text(obj).encode()
+    """Compact JSON of ``obj`` (metadata values, one-off messages).
+
+    orjson: floats in the shortest text that reads back bit for bit (``1e-5``, ``1e16``:
+    not Python's ``repr`` spelling, the same value; tests/test_mcap_log.py checks the round
+    trip for every kind of double), NaN and Infinity as ``null`` (the log's contract), numpy
+    arrays and scalars as lists and numbers, dict keys that are not strings as strings;
+    anything else it refuses (an int beyond 64 bits) goes through the standard library.
+    """
+    try:
+        return orjson.dumps(obj, default=_plain, option=_ORJSON)
+    except TypeError:  # orjson.JSONEncodeError is a TypeError
+        return _ENCODE(L.jsonable(obj)).encode()
+
+
+def json_text(obj) -> str:
+    """`json_bytes` as text."""
+    return json_bytes(obj).decode()

@@ -14,7 +14,6 @@ import numpy as np
 from eqcheck.analysis import drift_log as L
 from eqcheck.models.outfile import atomic_output, make_output_dir
 
-from .batch_writer import batch_writer_class
 from .messages import CaseContext, case_kinematics, run_messages
 from .scene import scene_bytes
 from .schemas import SCHEMAS
@@ -84,7 +83,7 @@ def write_log(results, *, scenario, log_dir, decimate=AUTO, claimed: bool = True
     the partial file is removed and the exception re-raised; a failed write (full
     disk, unusable ``log_dir``) is an `eqcheck.models.errors.OutputError`.
     """
-    from mcap.writer import LIBRARY_IDENTIFIER, CompressionType
+    from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
     decimate = check_decimate(decimate)
     log_dir = make_output_dir(log_dir)
@@ -109,7 +108,7 @@ def write_log(results, *, scenario, log_dir, decimate=AUTO, claimed: bool = True
     }
 
     with out as f:  # never replaces a log: a taken name becomes <stem>-2.mcap, -3, ...
-        w = batch_writer_class()(f, chunk_size=chunk_size, compression=CompressionType.ZSTD, enable_crcs=True,
+        w = Writer(f, chunk_size=chunk_size, compression=CompressionType.ZSTD, enable_crcs=True,
                                  enable_data_crcs=True)
         w.start(profile="", library=f"eqcheck {run_meta['eqcheck_version']}; {LIBRARY_IDENTIFIER}")
         schema_ids = {kind: w.register_schema(SCHEMAS[sname]["title"], "jsonschema", _schema_bytes(sname))
@@ -181,8 +180,10 @@ def write_log(results, *, scenario, log_dir, decimate=AUTO, claimed: bool = True
         if ev_t:
             t_all = np.concatenate(ev_t)
             order = np.argsort(t_all, kind="stable")  # time order; ties keep run, then topic order
-            w.add_messages(np.concatenate(ev_ch)[order], t_all[order], np.concatenate(ev_seq)[order],
-                           [ev_data[k] for k in order.tolist()])
+            add = w.add_message  # mcap's public API, one call per message (log time = publish time)
+            for c, t, s, k in zip(np.concatenate(ev_ch)[order].tolist(), t_all[order].tolist(),
+                                  np.concatenate(ev_seq)[order].tolist(), order.tolist()):
+                add(c, t, ev_data[k], t, s)
         w.finish()
     return out.path
 
