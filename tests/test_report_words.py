@@ -190,3 +190,19 @@ def test_the_seed_report_marks_digits_and_mujoco_findings_apart(monkeypatch):
     assert words.claim_to_digits(True) in row and words.claim_in_mujoco(False) in row
     row = next(ln for ln in text.splitlines() if ln.startswith("| [ex1-p5]"))
     assert words.claim_to_digits(False) in row
+
+
+def test_a_report_into_a_relative_directory_keeps_its_pictures(tmp_path, monkeypatch, capsys):
+    """`eqcheck report my.toml -o out` from the scenario's directory: the pose renderer runs in a child
+    process elsewhere, and the pictures must still land in out/img (they were lost, and the report said
+    'rendering switched off' though it was not). Without GL the report must say that instead."""
+    _user_scenario(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    assert main(["report", "parcel.toml", "-o", "out", "--no-plots"]) == 0
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert "rendering switched off" not in text
+    if "no OpenGL context could be made" in text:
+        pytest.skip("no OpenGL here: the pictures cannot be checked")
+    for case in ("reach", "hang"):
+        assert (tmp_path / "out" / "img" / f"parcel-{case}-pose.png").is_file()
+        assert f"(img/parcel-{case}-pose.png)" in text

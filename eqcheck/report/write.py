@@ -99,6 +99,7 @@ def write_report(entries: list[Entry], out_dir, *, name: str = "report.md", rend
     # Markdown last: a failure (full disk, signal) leaves out_dir as it was, and never a document without images
     tree = staged_tree(out_dir, last=(name,), label=name)
     with tree as stage:
+        stage = stage.resolve()  # absolute: the pose renderer runs in a child process in a directory of its own
         figures = Figures()
         staged = []
         if plots:
