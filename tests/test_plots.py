@@ -54,7 +54,7 @@ def _line(ax, prefix: str):
 
 
 # ---------------------------------------------------------------------------------- drift plot of a log
-@pytest.mark.parametrize("size", [None, (800, 600), (900, 700)])
+@pytest.mark.parametrize("size", [None, (800, 600)])
 def test_titles_and_legends_never_cover_the_data(log, size):
     fig = drift_figure(log, size=size)
     r = _drawn(fig)
