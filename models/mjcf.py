@@ -441,22 +441,47 @@ def arm_from_mjcf(path: str | Path) -> ArmModel:
     return arm
 
 
-def load_arm(path: str | Path) -> ArmModel:
-    """An `ArmModel` from a CAD parameter file (.toml) or an MJCF file (.xml)."""
-    from eqcheck.models.cad import read_cad
+def model_format(path: str | Path) -> str:
+    """'cad' (.toml), 'mjcf' (.xml, .mjcf) or 'urdf' (.urdf, or an .xml whose root element is <robot>).
 
+    An unknown suffix is an InputError.
+    """
     suffix = Path(path).suffix.lower()
     if suffix == ".toml":
-        return read_cad(path)
+        return "cad"
+    if suffix == ".urdf":
+        return "urdf"
     if suffix in (".xml", ".mjcf"):
-        return arm_from_mjcf(path)
-    raise InputError(str(path), "", f"unknown model file type {suffix!r}: give a CAD parameter file (.toml) or MJCF (.xml)")
+        import xml.etree.ElementTree as ET
+
+        try:
+            for _event, el in ET.iterparse(str(path), events=("start",)):
+                return "urdf" if el.tag == "robot" else "mjcf"
+        except (ET.ParseError, OSError):
+            pass  # let the MJCF reader say what is wrong
+        return "mjcf"
+    raise InputError(str(path), "", f"unknown model file type {suffix!r}: give a CAD parameter file (.toml), "
+                                    "MJCF (.xml) or URDF (.urdf)")
+
+
+def load_arm(path: str | Path) -> ArmModel:
+    """An `ArmModel` from a CAD parameter file (.toml), an MJCF file (.xml) or a URDF file (.urdf)."""
+    kind = model_format(path)
+    if kind == "cad":
+        from eqcheck.models.cad import read_cad
+
+        return read_cad(path)
+    if kind == "urdf":
+        from eqcheck.models.urdf import read_urdf
+
+        return read_urdf(path)
+    return arm_from_mjcf(path)
 
 
 def compile_for(path: str | Path, arm: ArmModel | None = None, *, timestep: float = 0.001) -> mujoco.MjModel:
-    """The MjModel that the check runs for a model file: the user's own MJCF, or one built from the CAD file."""
-    suffix = Path(path).suffix.lower()
-    if suffix in (".xml", ".mjcf"):
+    """The MjModel that the check runs for a model file: the user's own MJCF, or one built from the arm
+    description of a CAD or URDF file (the project's builder keeps every name)."""
+    if model_format(path) == "mjcf":
         m = load_mjcf(path)
         m.opt.timestep = timestep
         return m

@@ -2,7 +2,7 @@
 
 Format (documented in ``models/README.md``)::
 
-    model = "../seed_arm_rr.toml"   # relative to this file: CAD parameter file (.toml) or MJCF (.xml)
+    model = "../seed_arm_rr.toml"   # relative to this file: CAD parameter file (.toml), MJCF (.xml) or URDF (.urdf)
     name = "..."                    # optional: the report's title
     description = "..."             # optional: a paragraph under the report's title
     [units]                         # optional: length = m | cm | mm | in | ft; angle = rad | deg; mass = kg | g | lbm

@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from eqcheck.models.arm import PRISMATIC, REVOLUTE, ArmModel
-from eqcheck.models.mjcf import build_spec, read_mjcf_spec
+from eqcheck.models.mjcf import build_spec, model_format, read_mjcf_spec
 
 DISABLED = (
     mujoco.mjtDisableBit.mjDSBL_CONTACT,
@@ -149,9 +149,9 @@ class CheckModel:
 
 
 def _spec_for(path: Path | None, arm: ArmModel) -> mujoco.MjSpec:
-    if path is not None and path.suffix.lower() in (".xml", ".mjcf"):
+    if path is not None and model_format(path) == "mjcf":
         return read_mjcf_spec(path)  # the same spec the arm description was read from
-    return build_spec(arm)
+    return build_spec(arm)  # CAD and URDF: the project's builder from the arm description (names kept)
 
 
 def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 0.001) -> CheckModel:

@@ -337,7 +337,7 @@ def _table(res, worst, checks, args, npz, png, over) -> str:
 def register(subparsers) -> None:
     p = subparsers.add_parser("sweep", help="worst-case torques over the workspace and payloads, headroom map",
                               description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("model", help="CAD parameter file (.toml) or MJCF (.xml)")
+    p.add_argument("model", help="CAD parameter file (.toml), MJCF (.xml) or URDF (.urdf)")
     p.add_argument("--grid", action="append", metavar="JOINT=START:STOP:STEP[UNIT]",
                    help="grid (or fixed value, or sampled range) of one joint; repeat per joint")
     p.add_argument("--samples", type=int, metavar="N", help="N random poses within the limits instead of a grid")

@@ -204,7 +204,8 @@ def _attachments(scenario_path: Path, results):
         if rp in seen or not rp.is_file():
             continue
         seen.add(rp)
-        media = {".toml": "application/toml", ".xml": "application/xml", ".mjcf": "application/xml"}.get(
+        media = {".toml": "application/toml", ".xml": "application/xml", ".mjcf": "application/xml",
+                 ".urdf": "application/xml"}.get(
             rp.suffix.lower(), "application/octet-stream")
         out.append((rp, media))
     return out
