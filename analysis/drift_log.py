@@ -38,7 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from eqcheck.analysis.linear import classify
-from eqcheck.models.errors import InputError
+from eqcheck.analysis.log_meta import Violation, bad_input, check_case_meta, check_message, check_run_meta
+from eqcheck.models.errors import InputError, fmt
 
 # --------------------------------------------------------------------------------------
 # layout shared with the writer (sim/mcap_log.py)
@@ -406,6 +407,8 @@ def load_log(path, *, partial: bool = False) -> Log:
     for m in metas:
         try:
             decoded = {k: json.loads(v) for k, v in m.metadata.items()}
+        except RecursionError:
+            raise _bad(path, f"metadata {m.name}", "a value is nested too deeply") from None
         except (ValueError, TypeError) as e:
             raise _bad(path, f"metadata {m.name}", f"a value is not valid JSON: {e}") from None
         if m.name == RUN_METADATA:
@@ -416,32 +419,43 @@ def load_log(path, *, partial: bool = False) -> Log:
         raise _bad(path, "metadata", f"not an eqcheck log: no {RUN_METADATA!r} metadata record"
                    + (f" ({problems[0]})" if problems else ""))
     if run_meta.get("format") != FORMAT:
-        raise _bad(path, "metadata.format", f"unsupported log format {run_meta.get('format')!r} (expected {FORMAT!r})")
+        raise _bad(path, "metadata.format", f"unsupported log format {fmt(run_meta.get('format'))} (expected {FORMAT!r})")
+    try:
+        check_run_meta(run_meta)
+    except Violation as e:
+        raise bad_input(path, f"metadata {RUN_METADATA}", e) from None
+
+    def damaged(err: InputError) -> None:  # strict: the first problem is the error; partial: noted, skipped
+        if not partial:
+            raise err
+        problems.append(str(err).removeprefix(f"{path}: "))
 
     cases = {}
-    for cm in case_metas:
+    for i, cm in enumerate(case_metas):
+        record = f"metadata {CASE_METADATA}[{i}]"
+        try:
+            check_case_meta(cm)
+        except Violation as e:
+            damaged(bad_input(path, record + (f" (case {cm['name']!r})" if isinstance(cm.get("name"), str) else ""),
+                              e))
+            continue
+        if cm["name"] in cases:
+            damaged(_bad(path, f"{record}.name", f"case {cm['name']!r} is in the log twice"))
+            continue
         runs = {}
         for label, rmeta in (cm.get("runs") or {}).items():
+            where = f"case {cm['name']!r}, run {label}"
             try:
                 run = _read_run(label, rmeta, by_topic, cm)
-            except (KeyError, IndexError, TypeError, ValueError) as e:
-                msg = f"case {cm.get('name')!r}, run {label}: messages do not decode ({type(e).__name__}: {e})"
-                if not partial:
-                    raise _bad(path, "", msg) from None
-                problems.append(msg)
+            except Violation as e:
+                damaged(InputError(str(path), where + (f", {e.field}" if e.field else ""), e.message))
                 continue
             expected = rmeta.get("steps_logged")
             if run is None:
-                msg = f"case {cm.get('name')!r}, run {label}: no logged step is intact"
-                if not partial:
-                    raise _bad(path, "", msg)
-                problems.append(msg)
+                damaged(_bad(path, where, "no logged step is intact"))
                 continue
             if expected is not None and len(run.step) != expected:
-                msg = (f"case {cm.get('name')!r}, run {label}: {len(run.step)} of {expected} logged steps present")
-                if not partial:
-                    raise _bad(path, "", msg)
-                problems.append(msg)
+                damaged(_bad(path, where, f"{len(run.step)} of {expected} logged steps present"))
             runs[label] = run
         cases[cm["name"]] = CaseLog(cm["name"], cm, runs)
     counts = {t: len(v) for t, v in by_topic.items()}
@@ -450,12 +464,25 @@ def load_log(path, *, partial: bool = False) -> Log:
 
 
 def _read_run(label: str, rmeta: dict, by_topic: dict, cm: dict) -> RunLog | None:
+    """The logged steps of one run (those present on both per-step topics), every message checked.
+
+    Raises `Violation` for a message that does not decode to ``nq`` joints of numbers, a step
+    logged twice, or a step beyond the run's ``nt`` states.
+    """
     topics = rmeta.get("topics") or {}
-    js = by_topic.get(topics.get(JOINT_STATES, ""), [])
-    dr = by_topic.get(topics.get(DRIFT, ""), [])
     nq = len(cm["joints"])
-    js = sorted(js, key=lambda r: r[0])
-    dr = sorted(dr, key=lambda r: r[0])
+    nt = rmeta.get("nt")
+    streams = []
+    for kind in (JOINT_STATES, DRIFT):
+        recs = sorted(by_topic.get(topics.get(kind, ""), []), key=lambda r: r[0])
+        steps = [r[0] for r in recs]
+        dup = next((a for a, b in zip(steps, steps[1:]) if a == b), None)
+        if dup is not None:
+            raise Violation(kind, f"step {dup} is logged twice")
+        if recs and nt is not None and steps[-1] >= nt:
+            raise Violation(kind, f"step {steps[-1]} is beyond the run's {nt} states")
+        streams.append(recs)
+    js, dr = streams
     # keep the steps present on both topics (a partial log may have lost the tail of one)
     common = sorted({r[0] for r in js} & {r[0] for r in dr})
     keep = set(common)
@@ -471,17 +498,19 @@ def _read_run(label: str, rmeta: dict, by_topic: dict, cm: dict) -> RunLog | Non
     mx = np.empty((n, nq))
     time = np.empty(n)
     for k, (seq, _, raw) in enumerate(js):
-        joints = json.loads(raw)["joints"]
-        q[k] = _floats([j.get("position") for j in joints])
-        qd[k] = _floats([j.get("velocity") for j in joints])
-        ef[k] = _floats([j.get("effort") for j in joints])
+        try:
+            _, (q[k], qd[k], ef[k]) = check_message(raw, nq, ("position", "velocity", "effort"))
+        except Violation as e:
+            raise Violation(f"{JOINT_STATES} step {seq}" + (f" {e.field}" if e.field else ""), e.message) from None
     for k, (seq, t_ns, raw) in enumerate(dr):
-        msg = json.loads(raw)
-        joints = msg["joints"]
-        d[k] = _floats([j.get("drift") for j in joints])
-        mx[k] = _floats([j.get("max_abs") for j in joints])
+        try:
+            msg, (d[k], mx[k]) = check_message(raw, nq, ("drift", "max_abs"))
+        except Violation as e:
+            raise Violation(f"{DRIFT} step {seq}" + (f" {e.field}" if e.field else ""), e.message) from None
         t = msg.get("time")
-        time[k] = t_ns * 1e-9 if t is None else t
+        if t is not None and not (isinstance(t, (int, float)) and not isinstance(t, bool) and math.isfinite(t)):
+            raise Violation(f"{DRIFT} step {seq} time", f"must be a finite number, got {fmt(t)}")
+        time[k] = t_ns * 1e-9 if t is None else float(t)
     return RunLog(label, np.asarray(common, dtype=np.int64), time, q, qd, ef, d, mx, rmeta)
 
 
@@ -590,6 +619,50 @@ def discrete_response(M, K, h: float, nstep: int, integrator: str = "Euler") -> 
     return out
 
 
+def discrete_response_at(M, K, h: float, steps, integrator: str = "Euler") -> np.ndarray:
+    """`discrete_response` at the given steps only: G (len(steps) x nq x nq), steps sorted, >= 0.
+
+    Between two requested steps the linear model is advanced by repeated squaring of
+    the one-step map (s_{k+g} = Phi^g s_k + sum_{i<g} Phi^i Gamma), so the cost grows with
+    the number of steps asked for and the log of their gaps, not with the step
+    numbers (a run of 1e8 steps costs a few dozen matrix products). A gap of one step
+    is the same arithmetic as `discrete_response`.
+    """
+    M = np.asarray(M, float)
+    K = np.asarray(K, float)
+    nq = M.shape[0]
+    Phi, Gam = _step_matrices(M, K, h, integrator)
+    out = np.zeros((len(steps), nq, nq))
+    S = np.zeros((2 * nq, nq))
+    at = 0
+    with np.errstate(all="ignore"):  # an unstable mode may overflow over a long gap: inf, never an exception
+        for i, k in enumerate(np.asarray(steps, dtype=np.int64).tolist()):
+            if k < at:
+                raise ValueError(f"steps: must be sorted, got {k} after {at}")
+            P, B = _power(Phi, Gam, k - at)
+            S = P @ S + B if k > at else S
+            at = k
+            out[i] = S[:nq]
+    return out
+
+
+def _power(Phi: np.ndarray, Gam: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(Phi^n, sum_{i<n} Phi^i Gam) by repeated squaring; (Phi, Gam) exactly for n = 1."""
+    P, B = np.eye(len(Phi)), np.zeros_like(Gam)
+    base_P, base_B = Phi, Gam
+    first = True
+    while n:
+        if n & 1:
+            if first:  # (I, 0) composed with the base is the base itself, exactly
+                P, B, first = base_P, base_B, False
+            else:
+                P, B = P @ base_P, B + P @ base_B
+        n >>= 1
+        if n:
+            base_P, base_B = base_P @ base_P, base_B + base_P @ base_B
+    return P, B
+
+
 @dataclass(frozen=True)
 class ResidualEstimate:
     """The constant torque error (N m | N per joint) that best explains a logged drift."""
@@ -651,13 +724,16 @@ def residual_torque(case: CaseLog, run: str = "analytic", *, method: str = "line
     steps = r.step[sel]
     d = r.drift[sel]
     if method == "linear":
-        G = discrete_response(M, K, h, int(steps.max()), case.integrator)[steps]
+        G = discrete_response_at(M, K, h, steps, case.integrator)
     else:
         t = steps * h
         shape = t * (t + h) / 2 if case.integrator.upper() != "RK4" else t * t / 2
         G = shape[:, None, None] * np.linalg.inv(M)[None]
     A = G.reshape(-1, nq)
     b = d.reshape(-1)
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
+        return ResidualEstimate(np.full(nq, np.nan), method, int(sel.size), float(r.time[sel[-1]]), float("nan"),
+                                "the linear model or the drift is not finite over the window: no estimate")
     if not np.any(A):
         return ResidualEstimate(np.zeros(nq), method, int(sel.size), float(r.time[sel[-1]]), 0.0, note)
     sol, *_ = np.linalg.lstsq(A, b, rcond=None)
@@ -670,9 +746,11 @@ def roundoff_drift(case: CaseLog) -> float:
     nstep = int(round(case.duration / case.timestep))
     if case.nq == 0 or nstep <= 0:
         return 0.0
-    G = discrete_response(case.M, case.K_simulated, case.timestep, nstep, case.integrator)[-1]
+    G = discrete_response_at(case.M, case.K_simulated, case.timestep, [nstep], case.integrator)[-1]
     floor = ROUNDOFF * EPS * np.maximum(case.tau_scale, 1e-300)
-    return float(np.max(np.abs(G) @ floor))
+    with np.errstate(all="ignore"):
+        out = float(np.max(np.abs(G) @ floor))
+    return out if math.isfinite(out) else math.inf
 
 
 # --------------------------------------------------------------------------------------
