@@ -41,6 +41,32 @@ AUTO_LOG_FRAMES = 64  # frames per run a --log-every auto log keeps, at most (25
 RESPONSE_CHUNK = 256  # cases per batched linear response (`_responses`)
 
 
+@dataclass(frozen=True)
+class Saturation:
+    """A joint effort its motor cannot give: ``tau`` (N m | N) at the joint needs ``motor`` at the motor
+    (control x gain, N m | N), beyond ``limit`` (lo, hi) at the motor: the rating (``what`` 'rating',
+    the control range) or the actuator's force range ('force limit'). ``str()`` is the SI message."""
+
+    joint: str
+    prismatic: bool
+    tau: float
+    motor: float
+    limit: tuple[float, float]
+    what: str
+
+    def text(self, *, length: float = 1.0, length_unit: str = "m") -> str:
+        """The message with every effort in N*<length_unit> (revolute; ``length`` m per unit) or N (prismatic)."""
+        f, u = (1.0, "N") if self.prismatic else (length, f"N*{length_unit}")
+        if self.what == "rating":
+            return (f"saturated: joint {self.joint} needs {self.tau / f:.6g} {u} ({self.motor / f:.6g} {u} at the "
+                    f"motor), motor rating {self.limit[0] / f:.6g}..{self.limit[1] / f:.6g} {u}")
+        return (f"saturated: joint {self.joint} needs {self.motor / f:.6g} {u} at the motor, actuator force limit "
+                f"{self.limit[0] / f:.6g}..{self.limit[1] / f:.6g} {u}")
+
+    def __str__(self) -> str:
+        return self.text()
+
+
 @dataclass(frozen=True, eq=False)
 class Run:
     """One simulated trajectory under constant joint efforts ``tau``.
@@ -60,6 +86,7 @@ class Run:
     drift: np.ndarray
     verdict: Verdict
     saturated: tuple[str, ...] = ()
+    saturation: tuple[Saturation, ...] = ()  # the same, structured (``saturated`` are their SI messages)
 
     @property
     def passed(self) -> bool:
@@ -90,6 +117,7 @@ class CaseResult:
     log: str | None = None
     reactions: np.ndarray | None = None  # (nq x 6): [force N; moment N m about the joint anchor], world axes
     mujoco_bodies: tuple[int, ...] = ()  # MuJoCo body id of each arm body (by name; MuJoCo's order may differ)
+    switched_off: tuple[tuple[str, str], ...] = ()  # (short label, note) of what the check switched off
 
     @property
     def passed(self) -> bool:
@@ -121,6 +149,7 @@ class CaseResult:
             "mujoco_difference": self.mujoco_difference,
             "stability": {"kind": self.stability.kind, "growth_rate": self.stability.growth_rate},
             "notes": list(self.notes),
+            "switched_off": [label for label, _ in self.switched_off],
         }
         if not simulation or self.analytic is None:
             return json_safe(d)
@@ -340,20 +369,23 @@ def torque_scale_batch(arm: ArmModel, Q: np.ndarray, loads: LoadBatch, *, gravit
     return (mask[None] * per_term).sum(axis=1)
 
 
-def controls_for(cm: CheckModel, tau: np.ndarray) -> tuple[np.ndarray, list[str]]:
-    """ctrl (nu,) that makes the actuators apply joint efforts ``tau``, and saturation messages."""
+def controls_for(cm: CheckModel, tau: np.ndarray) -> tuple[np.ndarray, list[Saturation]]:
+    """ctrl (nu,) that makes the actuators apply joint efforts ``tau``, and what saturates (`Saturation`)."""
     ctrl = np.zeros(cm.model.nu)
     saturated = []
     names = cm.names.joint_names
+    prismatic = [int(cm.model.jnt_type[jid]) == int(mujoco.mjtJoint.mjJNT_SLIDE) for jid in cm.names.joint_id]
     for j, (a, s) in enumerate(zip(cm.drive, cm.scale)):
         ctrl[a] = tau[j] / s
+        gain = float(cm.model.actuator_gainprm[a, 0])
         lim = cm.ctrl_limit[j]
         if lim is not None and not (lim[0] <= ctrl[a] <= lim[1]):
-            saturated.append(f"saturated: joint {names[j]} needs {tau[j]:.6g} ({ctrl[a]:.6g} at the motor), "
-                             f"motor rating {lim[0]:.6g}..{lim[1]:.6g}")
+            saturated.append(Saturation(names[j], prismatic[j], float(tau[j]), float(ctrl[a] * gain),
+                                        (lim[0] * gain, lim[1] * gain), "rating"))
         flim = cm.force_limit[j]
-        if flim is not None and not (flim[0] <= ctrl[a] * cm.model.actuator_gainprm[a, 0] <= flim[1]):
-            saturated.append(f"saturated: joint {names[j]} actuator force limit {flim[0]:.6g}..{flim[1]:.6g}")
+        if flim is not None and not (flim[0] <= ctrl[a] * gain <= flim[1]):
+            saturated.append(Saturation(names[j], prismatic[j], float(tau[j]), float(ctrl[a] * gain),
+                                        (float(flim[0]), float(flim[1])), "force limit"))
     return ctrl, saturated
 
 
@@ -547,16 +579,17 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
         it = items[i]
         q, qdot, drift = traj[k]
         time = times[(len(q), it.case.timestep)]
-        extra = list(sats[k])
+        extra = [str(x) for x in sats[k]]
         if k in breaks:
             extra.append(f"MuJoCo stopped simulating the case at t = {breaks[k].step * it.case.timestep:.6g} s "
                          f"({breaks[k].what}): the run diverged")
         effort = np.broadcast_to(joint_effort(it.cm, ctrls[k]), q.shape)  # constant: one row, read-only
         verdict = judge(time=time, drift=drift, response=responses[i], tolerance=it.case.tolerance,
                         tau_scale=it.tau_scale, extra_reasons=extra, joint_names=it.arm.joint_names,
+                        joint_units=[j.unit for j in it.arm.joints],
                         horizon=horizons[i])
         runs[(i, label)] = Run(label, tuple(map(float, tau)), tuple(map(float, ctrls[k])), time, q, qdot, effort,
-                               drift, verdict, tuple(sats[k]))
+                               drift, verdict, tuple(str(x) for x in sats[k]), tuple(sats[k]))
     results = []
     for i, it in enumerate(items):
         diff = mujoco_difference(it)
@@ -647,7 +680,7 @@ def _result(it: _Prepared, stability: Stability, analytic: Run | None, claimed: 
         mujoco_difference=mujoco_difference(it), tau_scale=tuple(map(float, it.tau_scale)), M=it.M, K=it.K,
         K_simulated=it.K_sim, load_xfrc=it.load_xfrc, integrator=_integrator_name(it.model),
         stability=stability, analytic=analytic, claimed=claimed, notes=tuple(notes), reactions=it.reactions,
-        mujoco_bodies=tuple(int(b) for b in it.cm.names.body_id),
+        mujoco_bodies=tuple(int(b) for b in it.cm.names.body_id), switched_off=it.cm.switched_off,
     )
 
 

@@ -146,6 +146,7 @@ class CheckModel:
     notes: tuple[str, ...]
     source: str
     names: NameMap
+    switched_off: tuple[tuple[str, str], ...] = ()  # (short label, its note) of what could hold the arm, now off
 
 
 def _spec_for(path: Path | None, arm: ArmModel) -> mujoco.MjSpec:
@@ -159,6 +160,12 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
     path = Path(path) if path is not None else None
     spec = _spec_for(path, arm)
     notes: list[str] = list(arm.notes)  # what reading the model file found (dropped meshes, references, gravity)
+    off: list[tuple[str, str]] = []  # what was switched off: (short label for a table, the note)
+
+    def switch_off(label: str, note: str) -> None:
+        notes.append(note)
+        off.append((label, note))
+
     joint_names = arm.joint_names
     # joints of the spec, by name, to attach motors where none exists
     actuated: dict[str, mujoco.MjsActuator] = {}
@@ -170,7 +177,8 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
             # any other actuator must not push: zero gain and bias
             a.set_to_motor()
             a.gainprm = [0.0] * len(a.gainprm)
-            notes.append(f"actuator {a.name or '(unnamed)'} is not the driver of a model joint: switched off")
+            switch_off(f"actuator {a.name or '(unnamed)'} (drives no joint of the arm)",
+                       f"actuator {a.name or '(unnamed)'} is not the driver of a model joint: switched off")
     for name in joint_names:
         a = actuated.get(name)
         if a is None:
@@ -181,11 +189,13 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
             actuated[name] = a
         elif not _is_motor(a):
             gear = a.gear[0]
+            kind = _servo_kind(a)
             a.set_to_motor()
             a.gear = [gear, 0, 0, 0, 0, 0]
             a.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
-            notes.append(f"actuator {a.name or name} (not a torque motor: its feedback would hold a wrong torque) "
-                         "runs as an unrated torque motor for the check")
+            switch_off(f"{kind} actuator {a.name or name} (run as a torque motor)",
+                       f"actuator {a.name or name} (not a torque motor: its feedback would hold a wrong torque) "
+                       "runs as an unrated torque motor for the check")
     model = spec.compile()
     model.opt.timestep = timestep
     for bit in DISABLED:
@@ -195,11 +205,13 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
         model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
         notes.append("the model disables actuation (<flag actuation=\"disable\"/>): enabled for the check, "
                      "whose motors apply the holding torques")
-    notes.extend(_held_by(model))
+    for label, note in _held_by(model):
+        switch_off(label, note)
     if np.any(model.body_gravcomp != 0):
         names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i) for i in np.flatnonzero(model.body_gravcomp)]
         model.body_gravcomp[:] = 0
-        notes.append(f"gravity compensation of bodies {names} switched off (it would hold the arm)")
+        switch_off(f"gravity compensation ({', '.join(map(str, names))})",
+                   f"gravity compensation of bodies {names} switched off (it would hold the arm)")
     names = name_map(model, arm)
     drive, scale, climit, flimit = [], [], [], []
     for jid in names.joint_id:
@@ -211,7 +223,7 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
         climit.append(tuple(map(float, model.actuator_ctrlrange[aid])) if model.actuator_ctrllimited[aid] else None)
         flimit.append(tuple(map(float, model.actuator_forcerange[aid])) if model.actuator_forcelimited[aid] else None)
     return CheckModel(model, tuple(drive), tuple(scale), tuple(climit), tuple(flimit), tuple(notes),
-                      str(path) if path else arm.source, names)
+                      str(path) if path else arm.source, names, tuple(off))
 
 
 def _is_motor(a) -> bool:
@@ -219,20 +231,33 @@ def _is_motor(a) -> bool:
             and a.biastype == mujoco.mjtBias.mjBIAS_NONE and a.gainprm[0] != 0)
 
 
-def _held_by(model: mujoco.MjModel) -> list[str]:
-    """Notes on what the source model had that could hold the arm (now switched off)."""
+def _servo_kind(a) -> str:
+    """What an actuator that is not a plain torque motor is: 'position', 'velocity', 'filtered' or 'non-motor'."""
+    if a.dyntype != mujoco.mjtDyn.mjDYN_NONE:
+        return "filtered"
+    if a.biastype == mujoco.mjtBias.mjBIAS_AFFINE and a.biasprm[1] != 0:
+        return "position"
+    if a.biastype == mujoco.mjtBias.mjBIAS_AFFINE and a.biasprm[2] != 0:
+        return "velocity"
+    return "non-motor"
+
+
+def _held_by(model: mujoco.MjModel) -> list[tuple[str, str]]:
+    """(short label, note) of what the source model had that could hold the arm (now switched off)."""
     out = []
     if np.any(model.jnt_limited):
-        out.append("joint limits switched off for the check (a limit can hold a wrong torque)")
+        out.append(("joint limits", "joint limits switched off for the check (a limit can hold a wrong torque)"))
     if np.any(model.dof_damping != 0):
-        out.append("joint damping switched off for the check (it would slow the drift)")
+        out.append(("joint damping", "joint damping switched off for the check (it would slow the drift)"))
     if np.any(model.jnt_stiffness != 0):
-        out.append("joint springs switched off for the check")
+        out.append(("joint springs", "joint springs switched off for the check"))
     if np.any(model.dof_frictionloss != 0):
-        out.append("joint friction loss switched off for the check (it would hold a wrong torque)")
+        out.append(("joint friction loss",
+                    "joint friction loss switched off for the check (it would hold a wrong torque)"))
     if model.neq:
-        out.append(f"{model.neq} equality constraints switched off for the check")
+        out.append((f"{model.neq} equality constraints", f"{model.neq} equality constraints switched off for the check"))
     colliding = int(np.sum((model.geom_contype != 0) | (model.geom_conaffinity != 0)))
     if colliding:
-        out.append(f"contacts switched off for the check ({colliding} geoms could collide)")
+        out.append((f"contacts ({colliding} geoms)",
+                    f"contacts switched off for the check ({colliding} geoms could collide)"))
     return out

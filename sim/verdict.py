@@ -62,6 +62,7 @@ def judge(
     tau_scale: np.ndarray,
     extra_reasons=(),
     joint_names=None,
+    joint_units=None,
     horizon=None,
 ) -> Verdict:
     """Judge a drift record.
@@ -86,7 +87,8 @@ def judge(
     if max_drift > tolerance:
         j = int(np.argmax(window.max(axis=0)))
         name = joint_names[j] if joint_names is not None else f"joint #{j}"
-        reasons.append(f"drift {max_drift:.3g} exceeds tolerance {tolerance:.3g} (largest at {name})")
+        unit = f" {joint_units[j]}" if joint_units is not None else ""
+        reasons.append(f"drift {max_drift:.3g}{unit} exceeds tolerance {tolerance:.3g}{unit} (largest at {name})")
     if last < min(10, nt - 1):
         reasons.append(f"horizon too short to judge ({horizon:.3g} s): the pose amplifies round-off too fast; "
                        "use a smaller duration or a larger tolerance")

@@ -18,19 +18,12 @@ from eqcheck.report import words
 EXIT_OK, EXIT_INPUT = 0, 2
 
 
-def _vec(values, digits: int = 6) -> str:
-    out = []
-    for v in values if values is not None else []:
-        out.append("n/a" if v is None else f"{v:.{digits}g}")
-    return "[" + ", ".join(out) + "]"
+def _si_units(types) -> tuple[list[str], list[str], str]:
+    """Per joint the unit of q (rad | m) and of effort (N*m | N), and the tolerance's unit ('rad', 'm' or 'rad, m')."""
+    from eqcheck.report.format import joint_units
 
-
-def _g(x, spec: str = ".4g") -> str:
-    return "n/a" if x is None else format(x, spec)
-
-
-def _units(types, revolute: str, prismatic: str) -> str:
-    return "[" + ", ".join(prismatic if t == "prismatic" else revolute for t in types) + "]"
+    qu, tu = joint_units(types, "rad", "m"), joint_units(types, "N*m", "N")
+    return qu, tu, ", ".join(dict.fromkeys(qu))
 
 
 def _load(args):
@@ -60,7 +53,12 @@ def _wrap(text: str, indent: int) -> str:
 
 
 def format_inspect(log, summary: dict) -> str:
-    """The text report of `eqcheck inspect` (SI units)."""
+    """The text report of `eqcheck inspect` (SI units, each figure with its unit)."""
+    from eqcheck.report.format import fg as _fg, fquantity
+
+    def fg(x, digits: int = 4) -> str:
+        return _fg(x, digits, missing="n/a")
+
     m = log.meta
     sha = (m.get("scenario_sha256") or "")[:12]
     dec = m.get("decimate")
@@ -71,21 +69,20 @@ def format_inspect(log, summary: dict) -> str:
              + ("intact (all CRCs checked)" if log.complete else "DAMAGED: " + "; ".join(log.problems))]
     for c in summary["cases"]:
         types = c["joint_types"]
-        qu = _units(types, "rad", "m")
-        tu = _units(types, "N*m", "N")
+        qu, tu, tol_unit = _si_units(types)
         verdict = words.verdict(c["passed"])
         lines.append("")
         lines.append(f"case {c['name']}: {verdict}   model {Path(c['model'] or '?').name} (sha256 "
                      f"{(c['model_sha256'] or '')[:12]}...), {c['integrator']}, timestep {c['timestep']:.4g} s, "
-                     f"duration {c['duration']:.4g} s, tolerance {c['tolerance']:.3g} {qu}")
+                     f"duration {c['duration']:.4g} s, tolerance {c['tolerance']:.3g} {tol_unit}")
         lines.append(f"  joints        {', '.join(f'{n} ({t})' for n, t in zip(c['joints'], types))}")
-        lines.append(f"  q0            {_vec(c['q0'])} {qu}")
-        lines.append(f"  tau_eq        {_vec(c['tau_eq'])} {tu}  (analytic)")
+        lines.append(f"  q0            {fquantity(c['q0'], qu)}")
+        lines.append(f"  tau_eq        {fquantity(c['tau_eq'], tu)}  (analytic)")
         if c["tau_claimed"] is not None:
             cl = c["runs"].get("claimed", {})
             holds = words.claim_in_mujoco(cl.get("passed"))
-            lines.append(f"  tau claimed   {_vec(c['tau_claimed'])} {tu}  off by {_vec(c['claimed_error'], 4)}: {holds}")
-        lines.append(f"  resolution    {_vec(c['resolution'], 2)} {tu}  (smallest torque error per joint that this "
+            lines.append(f"  tau claimed   {fquantity(c['tau_claimed'], tu)}  off by {fquantity(c['claimed_error'], tu, 4)}: {holds}")
+        lines.append(f"  resolution    {fquantity(c['resolution'], tu, 2)}  (smallest torque error per joint that this "
                      "horizon and tolerance would catch)")
         v = c["verdict"] or {}
         if c["horizon"] is not None:
@@ -94,7 +91,7 @@ def format_inspect(log, summary: dict) -> str:
         agree = "agrees with" if st["agrees_with_simulator"] else "DISAGREES with"
         lines.append(f"  stability     {st['kind']}, growth rate {st['growth_rate']:.4g} 1/s (recomputed from the "
                      f"stored M and K_simulated; {agree} the simulator: {st['simulator']}, "
-                     f"{_g(st['simulator_growth_rate'])} 1/s)")
+                     f"{fg(st['simulator_growth_rate'])} 1/s)")
         kp = st.get("loads_following_points") or {}
         if kp.get("K_difference"):
             lines.append("                " + _wrap(
@@ -107,22 +104,22 @@ def format_inspect(log, summary: dict) -> str:
             lines.append(f"  reason        {reason}")
         for label, r in c["runs"].items():
             lines.append(f"  {label} run  {r['steps_logged']} of {r['steps_simulated']} steps logged, tau "
-                         f"{_vec(r['tau'])} {tu}")
-            lines.append(f"    max drift   {_vec(r['max_drift_per_joint'], 3)} {qu} within the judged horizon, "
-                         f"{_vec(r['max_drift_per_joint_full_run'], 3)} over the whole run")
-            lines.append(f"    final drift {_vec(r['final_drift'], 3)} {qu} at t = {_g(r['final_time'])} s")
+                         f"{fquantity(r['tau'], tu)}")
+            lines.append(f"    max drift   {fquantity(r['max_drift_per_joint'], qu, 3)} within the judged horizon, "
+                         f"{fquantity(r['max_drift_per_joint_full_run'], qu, 3)} over the whole run")
+            lines.append(f"    final drift {fquantity(r['final_drift'], qu, 3)} at t = {fg(r['final_time'])} s")
             res = r["residual_torque"]
             early = r["residual_torque_early"]
-            text = (f"    residual    {_vec(res['tau'], 5)} {tu} estimated from the drift (linear model "
-                    f"M ddq + K_simulated dq = dtau, {res['samples']} samples to t = {_g(res['window'])} s; early-time t^2 fit: "
-                    f"{_vec(early['tau'], 5)})")
+            text = (f"    residual    {fquantity(res['tau'], tu, 5)} estimated from the drift (linear model "
+                    f"M ddq + K_simulated dq = dtau, {res['samples']} samples to t = {fg(res['window'])} s; early-time t^2 fit: "
+                    f"{fquantity(early['tau'], tu, 5)})")
             lines.append(text)
             if label == "analytic" and "residual_below_resolution" in r:
                 lines.append("                " + ("below the resolution: consistent with exact torques"
                                                  if r["residual_below_resolution"] else
                                                  "ABOVE the resolution: the torques are off by about this much"))
             if "known_error" in r:
-                lines.append(f"                the claimed torques are off by {_vec(r['known_error'], 5)} {tu}")
+                lines.append(f"                the claimed torques are off by {fquantity(r['known_error'], tu, 5)}")
             if res.get("note"):
                 lines.append(f"                ({res['note']})")
     return "\n".join(lines)

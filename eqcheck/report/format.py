@@ -101,12 +101,37 @@ def fvec(vals, d: int, units=None, sep=", ") -> str:
     return sep.join(out)
 
 
-def fg(x, digits: int = 3) -> str:
+def fg(x, digits: int = 3, *, missing: str = "\u2013") -> str:
+    """A number to ``digits`` significant digits, no '-0'; None -> ``missing`` (a dash in documents, 'n/a' in
+    terminal text), NaN -> 'n/a', infinity -> 'inf' / '-inf'."""
     if x is None:
-        return "\u2013"
+        return missing
+    x = float(x)
     if not math.isfinite(x):
-        return "inf" if x > 0 else "n/a"
+        return "n/a" if math.isnan(x) else ("inf" if x > 0 else "-inf")
     return clean_zero(f"{x:.{digits}g}")
+
+
+def fgvec(values, digits: int = 6, *, missing: str = "n/a") -> str:
+    """'[a, b, c]': each number as `fg` gives it (terminal text: None is 'n/a')."""
+    return "[" + ", ".join(fg(v, digits, missing=missing) for v in (values if values is not None else [])) + "]"
+
+
+def joint_units(kinds, revolute: str, prismatic: str) -> list[str]:
+    """One unit per joint: ``revolute`` or ``prismatic`` by each joint's kind ('revolute' | 'prismatic')."""
+    return [prismatic if k == PRISMATIC else revolute for k in kinds]
+
+
+def fquantity(values, units, digits: int = 6, *, missing: str = "n/a") -> str:
+    """Numbers with their units: '[a, b] N*mm' when all share one unit (``units`` one per value, or one str),
+    '[a N, b N*mm]' otherwise; a single number and a str unit: 'a N*mm'."""
+    if values is None or isinstance(values, (int, float)) or getattr(values, "ndim", 1) == 0:
+        return f"{fg(values, digits, missing=missing)} {units}"
+    values = list(values)
+    units = [units] * len(values) if isinstance(units, str) else list(units)
+    if len(set(units)) <= 1:
+        return fgvec(values, digits, missing=missing) + (f" {units[0]}" if units else "")
+    return "[" + ", ".join(f"{fg(v, digits, missing=missing)} {u}" for v, u in zip(values, units)) + "]"
 
 
 def fdrift(x, tol: float) -> str:

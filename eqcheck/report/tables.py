@@ -1,28 +1,28 @@
-"""Plain-text tables of check results, in the scenario's units."""
+"""Plain-text tables of check results, in the scenario's units: every figure carries its unit.
+
+Joint values are shown in the scenario's units (q and drift: its angle unit for revolute
+joints, its length unit for prismatic ones; torques N*<length unit> and N); the tolerance,
+which scenario files give in rad or m, is converted the same way and its SI value shown beside
+it. Numbers are formatted by `eqcheck.report.format`, the words of findings come from
+`eqcheck.report.words`.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
 from eqcheck.analysis.singularity import analyse
-from eqcheck.models.arm import PRISMATIC
+from eqcheck.models.arm import PRISMATIC, REVOLUTE
 from eqcheck.models.scenario import Scenario
 
 from . import words
+from .format import fg, fquantity, joint_units
 
-
-def _fmt(x: float, digits: int = 6) -> str:
-    if x is None or not np.isfinite(x):
-        return "inf" if x is not None and np.isposinf(x) else "n/a"
-    return f"{x:.{digits}g}"
-
-
-def _vec(values, digits: int = 6) -> str:
-    return "[" + ", ".join(_fmt(v, digits) for v in values) + "]"
+__all__ = ["case_table", "torque_table", "singularity_flags", "display_q", "display_tau", "q_units", "tau_units"]
 
 
 def display_q(sc: Scenario, arm, q) -> list[float]:
-    """q in the scenario's units (angle unit for revolute, length unit for prismatic)."""
+    """q (or a drift) in the scenario's units (angle unit for revolute, length unit for prismatic)."""
     return [x / (sc.length if j.kind == PRISMATIC else sc.angle) for j, x in zip(arm.joints, q)]
 
 
@@ -31,12 +31,12 @@ def display_tau(sc: Scenario, arm, tau) -> list[float]:
     return [x / (1.0 if j.kind == PRISMATIC else sc.length) for j, x in zip(arm.joints, tau)]
 
 
-def tau_units(sc: Scenario, arm) -> str:
-    return "[" + ", ".join("N" if j.kind == PRISMATIC else f"N*{sc.length_unit}" for j in arm.joints) + "]"
+def tau_units(sc: Scenario, arm) -> list[str]:
+    return joint_units([j.kind for j in arm.joints], f"N*{sc.length_unit}", "N")
 
 
-def q_units(sc: Scenario, arm) -> str:
-    return "[" + ", ".join(sc.length_unit if j.kind == PRISMATIC else sc.angle_unit for j in arm.joints) + "]"
+def q_units(sc: Scenario, arm) -> list[str]:
+    return joint_units([j.kind for j in arm.joints], sc.angle_unit, sc.length_unit)
 
 
 def singularity_flags(r) -> list[dict]:
@@ -55,34 +55,139 @@ def singularity_flags(r) -> list[dict]:
     return out
 
 
+# --------------------------------------------------------------------------------------
+# figures with their units
+# --------------------------------------------------------------------------------------
+def _kinds(arm) -> list[str]:
+    """The joint kinds present, revolute first."""
+    present = {j.kind for j in arm.joints}
+    return [k for k in (REVOLUTE, PRISMATIC) if k in present]
+
+
+def _unit(sc: Scenario, kind: str) -> tuple[float, str]:
+    return (sc.length, sc.length_unit) if kind == PRISMATIC else (sc.angle, sc.angle_unit)
+
+
+def drift_text(sc: Scenario, arm, run) -> str:
+    """The largest |q(t) - q0| of a run within its judged horizon, per joint kind, with the joint where it is:
+    '1.2e-07 deg (joint2)', or '3e-08 deg (joint2), 1e-09 mm (joint1)' for a mixed arm."""
+    time, drift = np.asarray(run.time), np.asarray(run.drift, float)
+    window = np.abs(drift[time <= run.verdict.horizon + 1e-12]) if len(time) else np.zeros((0, arm.nq))
+    window = np.where(np.isfinite(window), window, np.inf)
+    per_joint = window.max(axis=0) if window.size else np.zeros(arm.nq)
+    parts = []
+    for kind in _kinds(arm):
+        idx = [i for i, j in enumerate(arm.joints) if j.kind == kind]
+        i = max(idx, key=lambda k: per_joint[k])
+        scale, unit = _unit(sc, kind)
+        where = f" ({arm.joints[i].name})" if per_joint[i] > 0 else ""
+        parts.append(f"{fg(per_joint[i] / scale, 3)} {unit}{where}")
+    return ", ".join(parts)
+
+
+def tolerance_text(sc: Scenario, arm, tolerance: float) -> str:
+    """The tolerance (rad for revolute joints, m for prismatic) in the scenario's units, with the SI value when
+    that differs: '5.73e-05 deg = 1e-06 rad', '5.73e-05 deg, 0.001 mm = 1e-06 rad, m'."""
+    kinds = _kinds(arm)
+    shown = ", ".join(f"{fg(tolerance / _unit(sc, k)[0], 3)} {_unit(sc, k)[1]}" for k in kinds)
+    si = ", ".join("m" if k == PRISMATIC else "rad" for k in kinds)
+    if all(_unit(sc, k)[1] == ("m" if k == PRISMATIC else "rad") for k in kinds):
+        return shown
+    return f"{shown} = {fg(tolerance, 3)} {si}"
+
+
+def reason_text(sc: Scenario, arm, run, reason: str, tolerance: float) -> str:
+    """A verdict reason with its figures in the scenario's units (saturation, drift beyond the tolerance);
+    other reasons carry no joint figure and are shown as they are."""
+    for sat_text, sat in zip(run.saturated, run.saturation):
+        if reason == sat_text:
+            return sat.text(length=sc.length, length_unit=sc.length_unit)
+    if reason.startswith("drift ") and " exceeds tolerance " in reason:
+        return f"drift {drift_text(sc, arm, run)} exceeds the tolerance {tolerance_text(sc, arm, tolerance)}"
+    return reason
+
+
+def load_lines(sc: Scenario, r) -> list[str]:
+    """One line per load: what it is (a force and couple, or a payload and its weight), where, in the units."""
+    out = []
+    L, lu = sc.length, sc.length_unit
+    for spec, ld in zip(r.case.loads, r.loads):
+        where = ("at its centre of mass" if spec.point is None else
+                 f"at {fquantity([x / L for x in spec.point], lu)} (its frame)")
+        if spec.kind == "payload":
+            weight = "no weight (gravity off)" if not any(ld.force) else f"weight {fquantity(ld.force, 'N', 4)}"
+            out.append(f"payload {fg(spec.mass, 6)} kg on {spec.body} {where}: {weight}")
+        else:
+            text = f"force {fquantity(ld.force, 'N', 6)}"
+            if any(ld.moment):
+                text += f", couple {fquantity([x / L for x in ld.moment], f'N*{lu}', 6)}"
+            out.append(f"load on {spec.body} {where}: {text}")
+    return out
+
+
+def notes_lines(r) -> tuple[str | None, list[str]]:
+    """The 'switched off for the check' summary (None when nothing was) and the other notes."""
+    off = [label for label, _ in r.switched_off]
+    covered = {note for _, note in r.switched_off}
+    rest = [n for n in r.notes if n not in covered]
+    return ("switched off for the check: " + ", ".join(off) if off else None), rest
+
+
+def _rel(a, b) -> float:
+    a, b = np.asarray(a), np.asarray(b)
+    return float(np.max(np.abs(a - b)) / max(np.max(np.abs(a)), 1e-300)) if a.size else 0.0
+
+
+# --------------------------------------------------------------------------------------
+# the tables
+# --------------------------------------------------------------------------------------
+def _header(sc: Scenario, what: str) -> str:
+    return f"{sc.title}  ({what})"
+
+
+def _case_head(sc: Scenario, r, arm) -> list[str]:
+    """The lines every case block starts with after its title: what was switched off, notes, loads."""
+    lines = []
+    off, rest = notes_lines(r)
+    if off:
+        lines.append(f"  {off}")
+    for text in load_lines(sc, r):
+        lines.append(f"  {text}")
+    for note in rest:
+        lines.append(f"  note         {note}")
+    return lines
+
+
 def case_table(sc: Scenario, results) -> str:
-    """The `run` table: one block per case."""
-    lines = [f"{sc.title}  (q in {sc.angle_unit}/{sc.length_unit}, torques in N*{sc.length_unit} / N)"]
-    npass = sum(r.passed for r in results)
+    """The `run` table: one block per case, every figure with its unit."""
+    lines = [_header(sc, f"q and drift in {sc.angle_unit} / {sc.length_unit}, torques in N*{sc.length_unit} / N")]
     for r in results:
         arm = r.arm
         v = r.analytic.verdict
-        verdict = words.verdict(r.passed)
+        tu = tau_units(sc, arm)
         lines.append("")
-        lines.append(f"{verdict}  {r.case.name}   q = {_vec(display_q(sc, arm, r.case.q))} {q_units(sc, arm)}"
+        lines.append(f"{words.verdict(r.passed)}  {r.case.name}   q = {fquantity(display_q(sc, arm, r.case.q), q_units(sc, arm))}"
                      f"   {r.stability.kind}")
-        lines.append(f"  tau_eq       {_vec(display_tau(sc, arm, r.tau_eq))} {tau_units(sc, arm)}"
-                     f"   (recursive agrees to {_rel(r.tau_eq, r.tau_recursive):.1e};"
-                     f" MuJoCo inverse dynamics differs by {r.mujoco_difference:.1e} rel.)")
-        lines.append(f"  drift        max {_fmt(v.max_drift, 3)} (tolerance {_fmt(r.case.tolerance, 3)}) over "
-                     f"{_fmt(v.horizon, 4)} s; resolution {_vec(display_tau(sc, arm, v.resolution), 2)}")
+        lines += _case_head(sc, r, arm)
+        lines.append(f"  tau_eq       {fquantity(display_tau(sc, arm, r.tau_eq), tu)}"
+                     f"   (recursive agrees to {fg(_rel(r.tau_eq, r.tau_recursive), 2)} rel.;"
+                     f" MuJoCo inverse dynamics differs by {fg(r.mujoco_difference, 2)} rel.)")
+        lines.append(f"  drift        max {drift_text(sc, arm, r.analytic)} (tolerance "
+                     f"{tolerance_text(sc, arm, r.case.tolerance)}) over {fg(v.horizon, 4)} s; resolution "
+                     f"{fquantity(display_tau(sc, arm, v.resolution), tu, 2)}")
         if v.horizon < r.case.duration - 1e-12:
             lines.append(f"               {v.method}")
         for reason in v.reasons:
-            lines.append(f"  reason       {reason}")
+            lines.append(f"  reason       {reason_text(sc, arm, r.analytic, reason, r.case.tolerance)}")
         if r.claimed is not None:
             c = r.claimed.verdict
             err = [a - b for a, b in zip(r.claimed.tau, r.tau_eq)]
-            ok = words.claim_in_mujoco(c.passed)
-            lines.append(f"  claimed      {_vec(display_tau(sc, arm, r.claimed.tau))} {ok}: off by "
-                         f"{_vec(display_tau(sc, arm, err), 4)}; max drift {_fmt(c.max_drift, 3)}")
-        elif r.case.tau_claimed is None:
-            pass
+            lines.append(f"  claimed      {fquantity(display_tau(sc, arm, r.claimed.tau), tu)} "
+                         f"{words.claim_in_mujoco(c.passed)}: off by {fquantity(display_tau(sc, arm, err), tu, 4)}; "
+                         f"max drift {drift_text(sc, arm, r.claimed)}")
+            for reason in c.reasons:
+                if reason.startswith("saturated"):
+                    lines.append(f"               {reason_text(sc, arm, r.claimed, reason, r.case.tolerance)}")
         if r.log:
             lines.append(f"  log          {r.log}")
     lines.append("")
@@ -93,26 +198,24 @@ def case_table(sc: Scenario, results) -> str:
 
 def torque_table(sc: Scenario, results) -> str:
     """The `torques` table: both methods, MuJoCo, singularity flags, joint reactions."""
-    lines = [f"{sc.title}  (torques in N*{sc.length_unit} / N, reaction forces N, moments N*{sc.length_unit})"]
+    lines = [_header(sc, f"q in {sc.angle_unit} / {sc.length_unit}, torques in N*{sc.length_unit} / N, "
+                         f"reaction forces N, moments N*{sc.length_unit}")]
     for r in results:
         arm = r.arm
+        tu = tau_units(sc, arm)
         lines.append("")
-        lines.append(f"{r.case.name}   q = {_vec(display_q(sc, arm, r.case.q))} {q_units(sc, arm)}   "
+        lines.append(f"{r.case.name}   q = {fquantity(display_q(sc, arm, r.case.q), q_units(sc, arm))}   "
                      f"{r.stability.kind}")
-        lines.append(f"  tau_eq (Jacobian)   {_vec(display_tau(sc, arm, r.tau_eq))}")
-        lines.append(f"  tau_eq (recursive)  {_vec(display_tau(sc, arm, r.tau_recursive))}")
-        lines.append(f"  MuJoCo inverse      {_vec(display_tau(sc, arm, r.tau_mujoco))}"
-                     f"   (difference {r.mujoco_difference:.1e} rel.)")
+        lines += _case_head(sc, r, arm)
+        lines.append(f"  tau_eq (Jacobian)   {fquantity(display_tau(sc, arm, r.tau_eq), tu)}")
+        lines.append(f"  tau_eq (recursive)  {fquantity(display_tau(sc, arm, r.tau_recursive), tu)}")
+        lines.append(f"  MuJoCo inverse      {fquantity(display_tau(sc, arm, r.tau_mujoco), tu)}"
+                     f"   (difference {fg(r.mujoco_difference, 2)} rel.)")
         if r.case.tau_claimed is not None:
-            lines.append(f"  claimed             {_vec(display_tau(sc, arm, r.case.tau_claimed))}")
+            lines.append(f"  claimed             {fquantity(display_tau(sc, arm, r.case.tau_claimed), tu)}")
         for s in singularity_flags(r):
             lines.append(f"  at {s['body']}: {s['flag']}")
         for name, rw in zip(r.joints, r.reactions):
-            lines.append(f"  reaction at {name}: force {_vec(rw[:3], 4)} N, moment "
-                         f"{_vec(np.asarray(rw[3:]) / sc.length, 4)} N*{sc.length_unit}")
+            lines.append(f"  reaction at {name}: force {fquantity(rw[:3], 'N', 4)}, moment "
+                         f"{fquantity(np.asarray(rw[3:]) / sc.length, f'N*{sc.length_unit}', 4)}")
     return "\n".join(lines)
-
-
-def _rel(a, b) -> float:
-    a, b = np.asarray(a), np.asarray(b)
-    return float(np.max(np.abs(a - b)) / max(np.max(np.abs(a)), 1e-300)) if a.size else 0.0
