@@ -613,9 +613,10 @@ def discrete_response(M, K, h: float, nstep: int, integrator: str = "Euler") -> 
     Phi, Gam = _step_matrices(M, K, h, integrator)
     out = np.zeros((nstep + 1, nq, nq))
     S = np.zeros((2 * nq, nq))
-    for k in range(1, nstep + 1):
-        S = Phi @ S + Gam
-        out[k] = S[:nq]
+    with np.errstate(over="ignore", invalid="ignore"):  # an unstable pose may outgrow float64: inf is the answer
+        for k in range(1, nstep + 1):
+            S = Phi @ S + Gam
+            out[k] = S[:nq]
     return out
 
 
@@ -737,7 +738,8 @@ def residual_torque(case: CaseLog, run: str = "analytic", *, method: str = "line
     if not np.any(A):
         return ResidualEstimate(np.zeros(nq), method, int(sel.size), float(r.time[sel[-1]]), 0.0, note)
     sol, *_ = np.linalg.lstsq(A, b, rcond=None)
-    fit = float(np.sqrt(np.mean((A @ sol - b) ** 2)))
+    with np.errstate(over="ignore"):  # a drift near float64's range: the fit's rms may be inf
+        fit = float(np.sqrt(np.mean((A @ sol - b) ** 2)))
     return ResidualEstimate(sol, method, int(sel.size), float(r.time[sel[-1]]), fit, note)
 
 

@@ -64,7 +64,8 @@ def _g(mu: np.ndarray, t: np.ndarray) -> np.ndarray:
         else:
             r = np.sqrt(np.abs(safe))
             big = np.where(safe > 0, 2 * (1 - np.cos(r)), 2 * (np.cosh(r) - 1)) / np.abs(safe)
-    f = np.where(small, 1 - x / 12 + x * x / 360, big)
+    xs = np.where(small, x, 0.0)  # the series only where it is used: x * x of a large x would overflow
+    f = np.where(small, 1 - xs / 12 + xs * xs / 360, big)
     return 0.5 * t2 * f
 
 

@@ -38,6 +38,33 @@ class OutputError(EqcheckError, OSError):
         return f"{self.path}: {self.message}"
 
 
+def not_a_file(path, *, file: str | None = None, field: str = "", what: str = "file") -> InputError | None:
+    """None when ``path`` is a regular file; else the InputError that says what it is instead.
+
+    "not found", "is a directory, not a file", or "is not a regular file" (a device, a
+    socket...). ``file`` / ``field``: where the path was named (default: the path itself).
+    """
+    import os
+    import stat
+
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        problem = "not found"
+    except NotADirectoryError:
+        problem = "not found (a part of the path is a file)"
+    except OSError as e:
+        problem = f"cannot be read: {e.strerror or e}"
+    else:
+        if stat.S_ISREG(st.st_mode):
+            return None
+        problem = "is a directory, not a file" if stat.S_ISDIR(st.st_mode) else "is not a regular file"
+    if file is None:
+        return InputError(str(path), field, f"{what} {problem}" if what != "file" else
+                          ("file not found" if problem == "not found" else problem))
+    return InputError(file, field, f"{what} {path} {problem}")
+
+
 def fmt(value) -> str:
     """A short, readable rendering of an offending value for messages."""
     text = repr(value)

@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 
 from eqcheck.models.arm import PRISMATIC, REVOLUTE, ArmModel, Body, Geometry, Joint, Motor, PartFrame
-from eqcheck.models.errors import InputError
+from eqcheck.models.errors import InputError, not_a_file
 from eqcheck.models.mjcf_assets import drop_missing_assets
 from eqcheck.models.transforms import axis_angle_to_mat, mat_to_quat, quat_to_mat
 
@@ -402,8 +402,9 @@ def read_mjcf_spec(path: str | Path, *, notes: list | None = None) -> mujoco.MjS
     file, or a missing mesh that an inertia is computed from, is an InputError.
     """
     p = Path(path)
-    if not p.is_file():
-        raise InputError(str(p), "", "file not found")
+    problem = not_a_file(p)
+    if problem is not None:
+        raise problem
     try:
         spec = mujoco.MjSpec.from_file(str(p))
     except Exception as e:  # MuJoCo raises ValueError/RuntimeError with its own message

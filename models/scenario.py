@@ -187,7 +187,8 @@ def load_scenario(path: str | Path, *, overrides: dict | None = None, arm_loader
         rel = r.string(key)
         p = (base / rel).resolve()
         if not p.is_file():
-            raise r.error(key, f"model file {fmt(rel)} not found (looked for {p})")
+            what = "is a directory, not a file" if p.is_dir() else "not found"
+            raise r.error(key, f"model file {fmt(rel)} {what} (looked for {p})")
         if p not in arms:
             arms[p] = arm_loader(p)
         return p, arms[p]

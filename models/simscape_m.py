@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from eqcheck.models import units
-from eqcheck.models.errors import InputError
+from eqcheck.models.errors import InputError, not_a_file
 
 LENGTH, MASS, ANGLE, INERTIA, VELOCITY, ANGULAR_VELOCITY, NONE, STRING = (
     "length", "mass", "angle", "inertia", "velocity", "angular velocity", "dimensionless", "string")
@@ -368,12 +368,13 @@ def _field(ln: _Line, array: str, name: str, value, comment: str | None) -> Fiel
 def read_text(path: str | Path) -> tuple[str, bool]:
     """The file's text (UTF-8, else Latin-1) and whether it was UTF-8."""
     p = Path(path)
+    problem = not_a_file(p)  # missing, a directory, or a FIFO that would block the read
+    if problem is not None:
+        raise problem
     try:
         raw = p.read_bytes()
-    except FileNotFoundError:
-        raise InputError(str(p), "", "file not found") from None
-    except IsADirectoryError:
-        raise InputError(str(p), "", "is a directory, not a file") from None
+    except OSError as e:
+        raise InputError(str(p), "", f"cannot read the file: {e.strerror or e}") from None
     try:
         return raw.decode("utf-8-sig"), True
     except UnicodeDecodeError:

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from eqcheck.models.errors import InputError, fmt
+from eqcheck.models.errors import InputError, fmt, not_a_file
 from eqcheck.models.transforms import inertia_matrix
 
 XML_LENGTH = {"meter": 1.0, "centimeter": 1e-2, "millimeter": 1e-3, "inch": 0.0254, "foot": 0.3048}
@@ -125,6 +125,9 @@ def _numbers(file: str, where: str, el, n: int) -> np.ndarray:
 def read_import_xml(path: str | Path) -> ImportXml:
     """Read a Simscape Multibody import XML file (SI out)."""
     file = str(path)
+    problem = not_a_file(file)
+    if problem is not None:
+        raise problem
     try:
         root = ET.parse(file).getroot()
     except FileNotFoundError:

@@ -9,25 +9,29 @@ import math
 import tomllib
 from pathlib import Path
 
-from eqcheck.models.errors import InputError, fmt
+from eqcheck.models.errors import InputError, fmt, not_a_file
 
 _MISSING = object()
 MAX_NESTING = 32  # arrays, inline tables and tables inside each other: no parameter file needs more than 4
 
 
 def load_toml(path: str | Path) -> dict:
-    """Parse a TOML file; a missing file, bad syntax or nesting deeper than `MAX_NESTING` is an InputError."""
+    """Parse a TOML file (UTF-8, a leading byte-order mark allowed); a missing file, bad syntax or nesting
+    deeper than `MAX_NESTING` is an InputError."""
     p = Path(path)
+    problem = not_a_file(p)  # also before opening: a FIFO would block the read forever
+    if problem is not None:
+        raise problem
     try:
-        with open(p, "rb") as fh:
-            data = tomllib.load(fh)
+        raw = p.read_bytes()
+    except OSError as e:
+        raise InputError(str(p), "", f"cannot read the file: {e.strerror or e}") from None
+    try:
+        # utf-8-sig: a byte-order mark (Windows editors write one) is not part of the text; TOML is UTF-8
+        data = tomllib.loads(raw.decode("utf-8-sig"))
     except RecursionError:  # tomllib recurses once per nested array or inline table
         raise InputError(str(p), "", f"nested too deeply for a parameter file (more than {MAX_NESTING} levels of "
                                      "arrays or tables)") from None
-    except FileNotFoundError:
-        raise InputError(str(p), "", "file not found") from None
-    except IsADirectoryError:
-        raise InputError(str(p), "", "is a directory, not a file") from None
     except tomllib.TOMLDecodeError as e:
         raise InputError(str(p), "", f"not valid TOML: {e}") from None
     except UnicodeDecodeError as e:

@@ -323,3 +323,75 @@ def test_two_runs_with_the_same_stamp_both_keep_their_log(tmp_path):
 
     reported = sorted(Path(json.loads(out)["cases"][0]["log"]).name for out, _ in outs)
     assert reported == ["same-2.mcap", "same.mcap"], "each run names the log it wrote"
+
+
+# -- smaller: a byte-order mark, a directory or a FIFO given as a file, numpy warnings -----------------------
+def test_toml_with_a_byte_order_mark(tmp_path, capsys):
+    (tmp_path / "bom").mkdir()
+    bom = tmp_path / "bom" / PENDULUM.name
+    bom.write_bytes(b"\xef\xbb\xbf" + PENDULUM.read_bytes())
+    assert _cli(["build", bom, "-o", tmp_path / "a.xml"], capsys)[0] == 0
+    assert _cli(["build", PENDULUM, "-o", tmp_path / "b.xml"], capsys)[0] == 0
+    def body(p):  # all but the comment naming the source file
+        return [ln for ln in p.read_text().splitlines() if "Built by eqcheck from" not in ln]
+
+    assert body(tmp_path / "a.xml") == body(tmp_path / "b.xml")
+    scen = _scenario(tmp_path)
+    scen.write_bytes(b"\xef\xbb\xbf" + scen.read_bytes())
+    rc, out, err = _cli(["run", scen, "--no-log", "--duration", "0.05"], capsys)
+    assert rc in (0, 1) and err == ""
+
+
+def test_a_directory_given_as_a_model_or_a_log(tmp_path, capsys):
+    for d in ("m.toml", "m.xml", "l.mcap"):
+        (tmp_path / d).mkdir()
+    for argv in (["build", tmp_path / "m.toml", "-o", tmp_path / "x.xml"],
+                 ["build", tmp_path / "m.xml", "-o", tmp_path / "x.xml"],
+                 ["sweep", tmp_path / "m.xml", "-o", tmp_path / "sw"],
+                 ["inspect", tmp_path / "l.mcap"], ["plot", tmp_path / "l.mcap", "-o", tmp_path / "p.png"]):
+        rc, _, err = _cli(argv, capsys)
+        assert rc == 2
+        _one_line_error(err, "is a directory")
+    scen = tmp_path / "s.toml"
+    scen.write_text('model = "m.toml"\n[[case]]\nname = "a"\nq = [0]\n')
+    rc, _, err = _cli(["run", scen, "--no-log"], capsys)
+    assert rc == 2
+    _one_line_error(err, "is a directory", "model")
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no FIFOs here")
+def test_a_fifo_given_as_a_model_does_not_hang(tmp_path):
+    for name in ("f.toml", "f.xml"):
+        os.mkfifo(tmp_path / name)
+        res = subprocess.run([sys.executable, "-P", "-m", "eqcheck", "build", str(tmp_path / name), "-o",
+                              str(tmp_path / "x.xml")], capture_output=True, text=True, timeout=60)
+        assert res.returncode == 2
+        _one_line_error(res.stderr, "is not a regular file")
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_a_diverging_run_inspected_plotted_and_reported_warns_nothing(tmp_path, capsys):
+    """A 1e15 N load that the claim ignores: the claimed run diverges to float64's range; numpy used to warn
+    (overflow in the residual fit and the discrete response) and the report's plot overflowed matplotlib."""
+    scen = tmp_path / "far.toml"
+    scen.write_text(f'model = "{ARM.as_posix()}"\n[units]\nangle = "deg"\nlength = "mm"\n[[case]]\nname = "far"\n'
+                    'q = [30, 20]\ngravity = true\ntau_claimed = [1, 1]\n[[case.load]]\nbody = "link2"\n'
+                    'point = [100, 0, 0]\nforce = [1e15, 0, 0]\n')
+    rc, _, err = _cli(["run", scen, "--log-dir", tmp_path / "logs", "--duration", "0.5"], capsys)
+    assert rc in (0, 1) and err == ""
+    log = next((tmp_path / "logs").glob("*.mcap"))
+    for argv in (["inspect", log], ["inspect", log, "--json"], ["plot", log, "-o", tmp_path / "p.png"],
+                 ["report", scen, "--no-render", "-o", tmp_path / "rep", "--duration", "0.5"]):
+        rc, _, err = _cli(argv, capsys)
+        assert rc in (0, 1) and err == "", (argv, err)
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_linear_response_of_a_very_stiff_joint():
+    import numpy as np
+
+    from eqcheck.analysis.linear import linear_responses
+
+    k, t = 1e160, np.array([0.0, 0.5, 1.0])  # mu t^2 = 1e160: its square overflowed in the unused series branch
+    (r,) = linear_responses(np.ones((1, 1, 1)), np.full((1, 1, 1), k), t)
+    np.testing.assert_allclose(r.G[:, 0, 0], (1 - np.cos(np.sqrt(k) * t)) / k, rtol=1e-12, atol=0)

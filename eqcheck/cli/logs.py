@@ -29,9 +29,12 @@ def _si_units(types) -> tuple[list[str], list[str], str]:
 def _load(args):
     from eqcheck.analysis.drift_log import load_log
 
+    from eqcheck.models.errors import not_a_file
+
     path = Path(args.log)
-    if not path.is_file():
-        raise InputError(str(path), "", "no such log file")
+    problem = not_a_file(path, what="log file")
+    if problem is not None:
+        raise problem
     log = load_log(path, partial=getattr(args, "partial", False))
     if not log.complete:
         print(f"eqcheck {args.command}: warning: {path}: damaged log, showing what is intact: "

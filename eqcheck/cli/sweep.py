@@ -197,9 +197,12 @@ def cmd_sweep(args) -> int:
         v = getattr(args, name)
         if v is not None and not (v > 0 and math.isfinite(v)):
             raise _fail(f"--{name}", f"must be a positive finite number, got {v}")
+    from eqcheck.models.errors import not_a_file
+
     model = Path(args.model)
-    if not model.is_file():
-        raise InputError(str(model), "", "model file not found")
+    problem = not_a_file(model, what="model file")
+    if problem is not None:
+        raise problem
     arm = load_arm(model)
     if not arm.nq:
         raise InputError(str(model), "model", f"{arm.name!r} has no joints: nothing to sweep")

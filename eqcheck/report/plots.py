@@ -45,6 +45,9 @@ def new_figure(width: int, height: int, *, dpi: int = 100):
     return fig
 
 
+DRAW_CEILING = 1e100  # rad | m: drifts beyond it (a run that diverged) are drawn at it
+
+
 def save_figure(fig, path, *, dpi: int, palette: int | None = None) -> Path:
     """Write ``fig`` to ``path`` atomically, in the format of its suffix (png, pdf, svg).
 
@@ -130,10 +133,12 @@ def draw_panel(ax, panel: Panel, *, legend: str = "right", fontsize: float = 8) 
     the bottom line and say so in the legend; a curve identical to one drawn before it gets markers of its
     own (at other samples) and its legend entry names the curve it coincides with."""
     tol = panel.tolerance
-    ys = [np.where(np.isfinite(c.absd), c.absd, np.nan) for c in panel.curves]
+    # a diverged run's drift can reach float64's range, where log-axis limits and ticks overflow: cap what is drawn
+    ys = [np.where(np.isfinite(c.absd), np.minimum(c.absd, DRAW_CEILING), np.nan) for c in panel.curves]
     pos = np.concatenate([y[np.isfinite(y) & (y > panel.floor)] for y in ys] + [np.zeros(0)])
-    use_log = pos.size > 0 and (pos.max() / max(pos.min(), 1e-300) > 100 or tol / pos.max() > 100
-                                or pos.max() / tol > 100)
+    with np.errstate(over="ignore", divide="ignore"):
+        use_log = bool(pos.size > 0 and (pos.max() / max(pos.min(), 1e-300) > 100 or tol / pos.max() > 100
+                                         or pos.max() / tol > 100))
     if use_log or panel.floor > 0:
         lo = min(float(pos.min()) if pos.size else tol, tol)
         hi = max(float(pos.max()) if pos.size else tol, tol)
@@ -162,6 +167,8 @@ def draw_panel(ax, panel: Panel, *, legend: str = "right", fontsize: float = 8) 
             on_bottom = bool(np.all(np.isnan(y) | (y == bottom))) and np.any(y == bottom)
             if on_bottom:
                 label += f": {floor_text} (bottom line)"
+            elif np.any(y >= DRAW_CEILING):
+                label += f" (beyond {DRAW_CEILING:.0e} drawn at it)"
             elif k:
                 first = panel.curves[g[0]]
                 label += f" = {first.joint}, {first.run}"
