@@ -455,6 +455,8 @@ def model_format(path: str | Path) -> str:
     if suffix in (".xml", ".mjcf"):
         import xml.etree.ElementTree as ET
 
+        if not_a_file(path) is not None:
+            return "mjcf"  # nothing to look into (a FIFO would block): the MJCF reader says what it is
         try:
             for _event, el in ET.iterparse(str(path), events=("start",)):
                 return "urdf" if el.tag == "robot" else "mjcf"

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from eqcheck.models.arm import PRISMATIC, REVOLUTE, ArmModel, Body, Geometry, Joint, Motor, PartFrame
-from eqcheck.models.errors import InputError, fmt
+from eqcheck.models.errors import InputError, fmt, not_a_file
 from eqcheck.models.transforms import as_tuple, combine_inertials, inertia_problem, mat_to_quat
 
 __all__ = ["read_urdf", "rpy_to_mat", "GRAVITY"]
@@ -233,8 +233,9 @@ def read_urdf(path: str | Path) -> ArmModel:
     file = str(path)
     r = _Reader(file)
     p = Path(path)
-    if not p.is_file():
-        raise r.error("", "file not found")
+    problem = not_a_file(p)  # missing, a directory, or a FIFO that would block the read
+    if problem is not None:
+        raise problem
     try:
         root = ET.parse(p).getroot()
     except ET.ParseError as e:

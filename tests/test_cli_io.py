@@ -343,10 +343,11 @@ def test_toml_with_a_byte_order_mark(tmp_path, capsys):
 
 
 def test_a_directory_given_as_a_model_or_a_log(tmp_path, capsys):
-    for d in ("m.toml", "m.xml", "l.mcap"):
+    for d in ("m.toml", "m.xml", "m.urdf", "l.mcap"):
         (tmp_path / d).mkdir()
     for argv in (["build", tmp_path / "m.toml", "-o", tmp_path / "x.xml"],
                  ["build", tmp_path / "m.xml", "-o", tmp_path / "x.xml"],
+                 ["build", tmp_path / "m.urdf", "-o", tmp_path / "x.xml"],
                  ["sweep", tmp_path / "m.xml", "-o", tmp_path / "sw"],
                  ["inspect", tmp_path / "l.mcap"], ["plot", tmp_path / "l.mcap", "-o", tmp_path / "p.png"]):
         rc, _, err = _cli(argv, capsys)
@@ -361,7 +362,7 @@ def test_a_directory_given_as_a_model_or_a_log(tmp_path, capsys):
 
 @pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no FIFOs here")
 def test_a_fifo_given_as_a_model_does_not_hang(tmp_path):
-    for name in ("f.toml", "f.xml"):
+    for name in ("f.toml", "f.xml", "f.urdf"):
         os.mkfifo(tmp_path / name)
         res = subprocess.run([sys.executable, "-P", "-m", "eqcheck", "build", str(tmp_path / name), "-o",
                               str(tmp_path / "x.xml")], capture_output=True, text=True, timeout=60)
