@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from eqcheck.analysis.kinematics import topology
+from eqcheck.analysis.sweep_summary import SHOWN_BINS, SweepSummary
 from eqcheck.analysis.wrench import Load
 from eqcheck.models.arm import PRISMATIC, ArmModel
 from eqcheck.models.errors import InputError, fmt_bytes, fmt_count
@@ -67,6 +68,7 @@ BLOCK = 8192  # poses per vectorised block inside the kernel (cache locality)
 SAMPLE_BLOCK = 1 << 16  # random samples are drawn in blocks of this many: independent of the chunking
 MAX_POSES = 50_000_000  # poses x payloads: above this a sweep is refused (memory of the map)
 MAX_SWEEP_BYTES = 16 * 2**30  # memory of the map and what is derived from it: refused above this (24 GiB machine)
+CHUNKS_IN_FLIGHT = 4  # chunks of poses and torques alive at once in a sweep that keeps no per-pose array
 MAP_COPIES = 5  # arrays of the size of tau alive at the peak: tau, |tau|, headroom, utilisation, the score
 LIMIT_SLACK = 1e-9
 UNLIMITED_REVOLUTE = (-math.pi, math.pi)
@@ -164,8 +166,10 @@ def _limits(joint) -> tuple[float, float] | None:
 
 def make_spec(arm: ArmModel, ranges: dict | None = None, *, samples: int | None = None, seed: int = 0,
               loads=(), payload: Payload | None = None, gravity: bool = True, file: str = "",
-              max_poses: int = MAX_POSES, max_bytes: int = MAX_SWEEP_BYTES) -> SweepSpec:
+              max_poses: int = MAX_POSES, max_bytes: int = MAX_SWEEP_BYTES, keep_poses: bool = True) -> SweepSpec:
     """Validate and complete a sweep description; bad input raises `InputError`.
+
+    ``keep_poses``: whether the sweep will keep every pose and torque (`sweep`), for the memory bound.
 
     ``ranges``: joint name -> (start, stop, step) SI, step None for a single value
     (start == stop) or, with ``samples``, for a sampled range. ``samples`` N: random
@@ -219,7 +223,7 @@ def make_spec(arm: ArmModel, ranges: dict | None = None, *, samples: int | None 
                      tuple(loads), payload, bool(gravity))
     npay = len(payload.masses) if payload is not None else 1
     total = spec.npose * npay
-    need = sweep_bytes(spec.npose, npay, arm.nq)
+    need = sweep_bytes(spec.npose, npay, arm.nq, keep_poses=keep_poses, grid=spec.mode == "grid")
     if total > max_poses or need > max_bytes:
         option = "--grid" if samples is None else "--samples"
         raise InputError(file, option, f"{fmt_count(spec.npose)} poses x {npay} payloads = {fmt_count(total)}: the "
@@ -229,11 +233,14 @@ def make_spec(arm: ArmModel, ranges: dict | None = None, *, samples: int | None 
     return spec
 
 
-def sweep_bytes(npose: int, npayload: int, nq: int) -> int:
+def sweep_bytes(npose: int, npayload: int, nq: int, *, keep_poses: bool = True, grid: bool = True) -> int:
     """Memory (bytes) a sweep of ``npose`` poses and ``npayload`` masses needs at its peak, estimated before
-    anything is allocated: the poses (npose x nq) and `MAP_COPIES` arrays of the size of tau
-    (npose x npayload x nq) float64."""
-    return 8 * nq * npose * (1 + MAP_COPIES * npayload)
+    anything is allocated. Keeping the poses (``keep_poses``): the poses (npose x nq) and `MAP_COPIES` arrays
+    of the size of tau (npose x npayload x nq) float64. Else the map of a ``grid`` sweep (npose x nq, and
+    arrays of its size while it is drawn and written: `MAP_COPIES` in all) and the chunks in flight."""
+    if keep_poses:
+        return 8 * nq * npose * (1 + MAP_COPIES * npayload)
+    return 8 * nq * (npose * MAP_COPIES * grid + CHUNKS_IN_FLIGHT * DEFAULT_CHUNK * (1 + MAP_COPIES * npayload))
 
 
 def poses(spec: SweepSpec, start: int, stop: int) -> np.ndarray:
@@ -838,43 +845,80 @@ def capacities(arm: ArmModel) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class SweepResult:
-    """A finished sweep (SI). ``q`` (npose x nq); ``tau`` (npose x npayload x nq) the
-    equilibrium torques; ``capacity`` (nq,) |rating x gear| or NaN (unrated)."""
+    """A finished sweep (SI). ``summary``: what it reports (`analysis.sweep_summary.SweepSummary`: the worst
+    case per joint, the candidates for the worst poses, histograms, and the map of the worst payload's |tau|
+    per pose of a grid sweep); ``q`` (npose x nq) and ``tau`` (npose x npayload x nq) the poses and their
+    equilibrium torques when kept (``sweep(..., keep_poses=True)``), else None; ``capacity`` (nq,)
+    |rating x gear| or NaN (unrated)."""
 
     spec: SweepSpec
     joint_names: tuple[str, ...]
     joint_kinds: tuple[str, ...]
-    q: np.ndarray
-    tau: np.ndarray
+    q: np.ndarray | None
+    tau: np.ndarray | None
     capacity: np.ndarray
     method: str = "kernel"
     seconds: float = 0.0
     meta: dict = field(default_factory=dict)
+    summary: SweepSummary | None = None
+
+    def __post_init__(self):
+        if self.summary is None:  # built from the arrays (a result made by hand, or by an older caller)
+            tau = np.asarray(self.tau, float)
+            s = SweepSummary(tau.shape[0], tau.shape[1], tau.shape[2], keep_map=self.spec.mode == "grid")
+            s.add(0, tau)
+            object.__setattr__(self, "summary", s)
 
     @property
     def payload_masses(self) -> np.ndarray:
         return self.spec.payload_masses
 
+    def _arrays(self, what: str):
+        if self.tau is None:
+            raise ValueError(f"{what} needs the per-pose torques: sweep(..., keep_poses=True) (--save-poses)")
+        return self.tau
+
     @property
     def headroom(self) -> np.ndarray:
         """capacity - |tau| (npose x npayload x nq): negative = the motor cannot hold it; NaN unrated."""
-        return self.capacity - np.abs(self.tau)
+        return self.capacity - np.abs(self._arrays("headroom"))
 
     @property
     def utilisation(self) -> np.ndarray:
         """|tau| / capacity (NaN unrated): above 1 = beyond the rating."""
         with np.errstate(divide="ignore", invalid="ignore"):
-            return np.abs(self.tau) / self.capacity
+            return np.abs(self._arrays("utilisation")) / self.capacity
+
+    def pose(self, p: int) -> np.ndarray:
+        """Pose ``p`` (nq,), SI: from ``q`` when kept, else drawn again (`poses` does not depend on chunking)."""
+        return np.array(self.q[p]) if self.q is not None else poses(self.spec, p, p + 1)[0]
+
+    def torque(self, p: int, k: int) -> np.ndarray:
+        """tau (nq,) at pose ``p`` and payload ``k``: from ``tau`` when kept, else a worst case or a candidate
+        of `worst_cases` kept by the summary (the sweep's own numbers, never recomputed)."""
+        if self.tau is not None:
+            return np.array(self.tau[p, k])
+        return self.summary.torque(p * len(self.payload_masses) + k)
+
+    def pose_map(self) -> np.ndarray:
+        """The worst payload's |tau| at every pose (npose x nq): kept for grid sweeps (the headroom map)."""
+        if self.summary.map is not None:
+            return self.summary.map
+        return np.abs(self._arrays("the map of every pose")).max(axis=1)
+
+    def histogram(self, j: int, bins: int = SHOWN_BINS) -> tuple[np.ndarray, np.ndarray]:
+        """(edges, counts) of the worst payload's |tau_j| per pose (`SweepSummary.histogram`)."""
+        return self.summary.histogram(j, bins)
 
     def worst(self) -> list[dict]:
-        """Per joint the worst case: the largest |tau_j| over every pose and payload."""
+        """Per joint the worst case: the largest |tau_j| over every pose and payload (the first one on ties)."""
         out = []
-        npay = self.tau.shape[1]
-        absd = np.abs(self.tau).reshape(-1, len(self.joint_names))
+        npay = len(self.payload_masses)
+        s = self.summary
         for j, name in enumerate(self.joint_names):
-            flat = int(np.argmax(absd[:, j])) if absd.size else 0
-            p, k = divmod(flat, npay)
-            tau = float(self.tau[p, k, j])
+            p, k = divmod(int(s.best_flat[j]), npay) if s.poses_done else (0, 0)
+            row = s.best_tau[j]
+            tau = float(row[j])
             cap = float(self.capacity[j])
             rated = math.isfinite(cap)
             out.append({
@@ -882,11 +926,11 @@ class SweepResult:
                 "kind": self.joint_kinds[j],
                 "pose_index": p,
                 "payload_index": k,
-                "q": [float(x) for x in self.q[p]],
+                "q": [float(x) for x in self.pose(p)],
                 "payload_mass": float(self.payload_masses[k]),
                 "tau": tau,
                 "abs_tau": abs(tau),
-                "tau_all": [float(x) for x in self.tau[p, k]],
+                "tau_all": [float(x) for x in row],
                 "capacity": cap if rated else None,
                 "headroom": cap - abs(tau) if rated else None,
                 "utilisation": abs(tau) / cap if rated and cap > 0 else None,
@@ -896,7 +940,7 @@ class SweepResult:
     def score(self) -> np.ndarray:
         """(npose x npayload): max over joints of |tau_j| / capacity_j (rated joints) or
         |tau_j| / max |tau_j| over the sweep (unrated ones): 1 = as bad as it gets."""
-        absd = np.abs(self.tau)
+        absd = np.abs(self._arrays("score"))
         ref = np.where(np.isfinite(self.capacity), self.capacity, absd.reshape(-1, absd.shape[-1]).max(axis=0)
                        if absd.size else 1.0)
         ref = np.where(ref > 0, ref, 1.0)
@@ -904,25 +948,12 @@ class SweepResult:
 
     def worst_cases(self, k: int) -> list[tuple[int, int]]:
         """The ``k`` worst (pose index, payload index) pairs: each joint's worst case
-        first (most critical first), then the highest `score`, without duplicates."""
-        if k <= 0 or self.tau.size == 0:
-            return []
-        score = self.score()
-        picks: list[tuple[int, int]] = []
-        per_joint = sorted(self.worst(), key=lambda w: -score[w["pose_index"], w["payload_index"]])
-        for w in per_joint:
-            pk = (w["pose_index"], w["payload_index"])
-            if pk not in picks:
-                picks.append(pk)
-        flat = score.reshape(-1)
-        want = min(k + len(picks), flat.size)
-        top = np.argpartition(-flat, want - 1)[:want] if want < flat.size else np.arange(flat.size)
-        top = top[np.argsort(-flat[top], kind="stable")]
-        for f in top:
-            pk = tuple(int(x) for x in divmod(int(f), score.shape[1]))
-            if pk not in picks:
-                picks.append(pk)
-        return picks[:k]
+        first (most critical first), then the highest `score`, without duplicates (ties: the lower index)."""
+        s = self.summary
+        if k > s.ncandidate and self.tau is not None:  # more than the candidates kept: from the arrays
+            s = SweepSummary(*self.tau.shape, ncandidate=k)
+            s.add(0, self.tau)
+        return s.worst_cases(k, self.capacity)
 
 
 def _chunks(n: int, chunk: int):
@@ -931,13 +962,20 @@ def _chunks(n: int, chunk: int):
 
 
 def sweep(arm: ArmModel, spec: SweepSpec, *, chunk: int = DEFAULT_CHUNK, method: str = "kernel", client=None,
-          threads: int = 1, progress=None) -> SweepResult:
+          threads: int = 1, progress=None, keep_poses: bool = True, keep_map: bool | None = None,
+          ncandidate: int = 64) -> SweepResult:
     """Run a sweep: every chunk of poses through `tau_chunk`, locally or on Dask.
 
     ``client``: a ``distributed.Client`` (tasks: one per chunk; the arm is scattered
     once); None runs in this process, on ``threads`` threads (numpy releases the GIL
     in its loops). ``progress(done_poses, total_poses)`` is called as chunks finish.
     The result does not depend on where it ran: the same chunks, the same function.
+
+    Each chunk's torques go into the result's `SweepSummary` as they finish (worst cases,
+    the ``ncandidate`` candidates per joint for `SweepResult.worst_cases`, histograms;
+    with ``keep_map``, default: a grid sweep, the worst payload's |tau| of every pose).
+    ``keep_poses``: also keep every pose and torque (``q``, ``tau``: npose x (npayload x) nq
+    float64); without it nothing of the size of npose x npayload is allocated.
     """
     import time
 
@@ -946,11 +984,20 @@ def sweep(arm: ArmModel, spec: SweepSpec, *, chunk: int = DEFAULT_CHUNK, method:
     t0 = time.perf_counter()
     n = spec.npose
     npay = len(spec.payload_masses)
-    q = np.empty((n, arm.nq))
-    tau = np.empty((n, npay, arm.nq))
+    q = np.empty((n, arm.nq)) if keep_poses else None
+    tau = np.empty((n, npay, arm.nq)) if keep_poses else None
+    summary = SweepSummary(n, npay, arm.nq, ncandidate=ncandidate,
+                           keep_map=spec.mode == "grid" if keep_map is None else keep_map)
     spans = list(_chunks(n, chunk))
     done = 0
     args = (tuple(spec.loads), spec.payload, spec.gravity, method)
+
+    def take(s0, s1, qc, tc):
+        if keep_poses:
+            q[s0:s1] = qc
+            tau[s0:s1] = tc
+        summary.add(s0, tc)
+
     if client is not None:
         from distributed import as_completed
 
@@ -958,12 +1005,11 @@ def sweep(arm: ArmModel, spec: SweepSpec, *, chunk: int = DEFAULT_CHUNK, method:
         futures = {}
         for s0, s1 in spans:
             qc = poses(spec, s0, s1)
-            q[s0:s1] = qc
             fut = client.submit(tau_chunk, arm_f, qc, *args, pure=False)
-            futures[fut] = (s0, s1)
+            futures[fut] = (s0, s1, qc if keep_poses else None)
         for fut in as_completed(list(futures)):
-            s0, s1 = futures[fut]
-            tau[s0:s1] = fut.result()
+            s0, s1, qc = futures.pop(fut)
+            take(s0, s1, qc, fut.result())
             done += s1 - s0
             if progress:
                 progress(done, n)
@@ -973,8 +1019,7 @@ def sweep(arm: ArmModel, spec: SweepSpec, *, chunk: int = DEFAULT_CHUNK, method:
         def work(span):
             s0, s1 = span
             qc = poses(spec, s0, s1)
-            q[s0:s1] = qc
-            tau[s0:s1] = tau_chunk(arm, qc, *args)
+            take(s0, s1, qc, tau_chunk(arm, qc, *args))
             return s1 - s0
 
         with ThreadPoolExecutor(threads) as ex:
@@ -985,10 +1030,9 @@ def sweep(arm: ArmModel, spec: SweepSpec, *, chunk: int = DEFAULT_CHUNK, method:
     else:
         for s0, s1 in spans:
             qc = poses(spec, s0, s1)
-            q[s0:s1] = qc
-            tau[s0:s1] = tau_chunk(arm, qc, *args)
+            take(s0, s1, qc, tau_chunk(arm, qc, *args))
             done += s1 - s0
             if progress:
                 progress(done, n)
     return SweepResult(spec, arm.joint_names, tuple(j.kind for j in arm.joints), q, tau, capacities(arm), method,
-                       time.perf_counter() - t0)
+                       time.perf_counter() - t0, summary=summary)

@@ -67,9 +67,9 @@ def cases_for(result: SweepResult, arm: ArmModel, model_path, picks, *, duration
     cases = []
     for n, (p, k) in enumerate(picks):
         cases.append(CaseSpec(
-            name=f"worst{n + 1}", model_path=Path(model_path), q=tuple(float(x) for x in result.q[p]),
+            name=f"worst{n + 1}", model_path=Path(model_path), q=tuple(float(x) for x in result.pose(p)),
             gravity=result.spec.gravity, loads=_load_specs(arm, result, k),
-            tau_claimed=tuple(float(x) for x in result.tau[p, k]), duration=float(duration),
+            tau_claimed=tuple(float(x) for x in result.torque(p, k)), duration=float(duration),
             timestep=float(timestep), tolerance=float(tolerance),
             description=f"sweep pose {p}, payload {result.payload_masses[k]:g} kg"))
     return cases
@@ -108,29 +108,58 @@ def verify(result: SweepResult, arm: ArmModel, model_path, k: int = 5, *, durati
 # --------------------------------------------------------------------------------------
 # the map as data and as a picture
 # --------------------------------------------------------------------------------------
-def save_npz(result: SweepResult, path, **extra) -> Path:
-    """The headroom map as a compressed .npz of named SI arrays (see the CLI help), written atomically."""
+def save_npz(result: SweepResult, path, *, save_poses: bool = False, **extra) -> Path:
+    """What a sweep reports as an .npz of named SI arrays (see the CLI help), written atomically, uncompressed.
+
+    Always: the joints, the mode and method, the payload masses, the capacities, the worst case per joint
+    (``worst_*``: its pose and payload index, q, its tau and every joint's, float64), the histograms of the worst
+    payload's |tau| per pose (``hist_edges`` (nq x nbin + 1), ``hist_counts`` (nq x nbin)) with its least and
+    largest value per joint (``abs_tau_min``, ``abs_tau_max``), the axes. A grid sweep: the headroom map,
+    ``abs_tau_map`` and ``headroom_map`` (grid shape + (nq,), float32; the worst payload of each pose;
+    headroom NaN for an unrated joint). ``save_poses``: every pose and torque as well, ``q``, ``tau``,
+    ``headroom``, ``utilisation`` (float32: 7 significant digits; the worst cases above are exact).
+    """
     path = Path(path)
     spec = result.spec
     worst = result.worst()
+    nq = len(result.joint_names)
+    hists = [result.histogram(j) for j in range(nq)]
+    nbin = max((len(c) for _, c in hists), default=1)
+    edges = np.full((nq, nbin + 1), np.nan)
+    counts = np.zeros((nq, nbin), np.int64)
+    for j, (e, c) in enumerate(hists):
+        edges[j, :len(e)], counts[j, :len(c)] = e, c
+    s = result.summary
     arrays = {
         "joint_names": np.array(result.joint_names),
         "joint_kinds": np.array(result.joint_kinds),
         "mode": np.array(spec.mode),
         "method": np.array(result.method),
-        "q": result.q,
         "payload_mass": result.payload_masses,
-        "tau": result.tau,
         "capacity": result.capacity,
-        "headroom": result.headroom,
-        "utilisation": result.utilisation,
         "grid_shape": np.array(spec.grid_shape if spec.mode == "grid" else (spec.npose,), np.int64),
         "worst_pose_index": np.array([w["pose_index"] for w in worst], np.int64),
         "worst_payload_index": np.array([w["payload_index"] for w in worst], np.int64),
         "worst_q": np.array([w["q"] for w in worst]).reshape(len(worst), -1),
         "worst_tau": np.array([w["tau"] for w in worst]),
+        "worst_tau_all": np.array([w["tau_all"] for w in worst]).reshape(len(worst), -1),
+        "hist_edges": edges,
+        "hist_counts": counts,
+        "abs_tau_min": np.where(np.isfinite(s.lo), s.lo, np.nan),
+        "abs_tau_max": np.where(np.isfinite(s.hi), s.hi, np.nan),
         "seed": np.array(spec.seed),
     }
+    if spec.mode == "grid":
+        m = np.asarray(result.pose_map(), np.float32).reshape(tuple(spec.grid_shape) + (nq,))
+        arrays["abs_tau_map"] = m
+        arrays["headroom_map"] = np.asarray(result.capacity, np.float32) - m
+    if save_poses:
+        if result.tau is None:
+            raise ValueError("save_poses: the sweep kept no per-pose torques (sweep(..., keep_poses=True))")
+        arrays["q"] = np.asarray(result.q, np.float32)
+        arrays["tau"] = np.asarray(result.tau, np.float32)
+        arrays["headroom"] = np.asarray(result.headroom, np.float32)
+        arrays["utilisation"] = np.asarray(result.utilisation, np.float32)
     for a in spec.axes:
         arrays[f"axis_{a.joint}"] = a.values() if spec.mode == "grid" else np.array([a.start, a.stop])
     arrays.update(extra)
@@ -138,5 +167,5 @@ def save_npz(result: SweepResult, path, **extra) -> Path:
 
     out = atomic_output(path, "wb")
     with out as f:
-        np.savez_compressed(f, **arrays)
+        np.savez(f, **arrays)
     return out.path

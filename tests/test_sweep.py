@@ -227,7 +227,7 @@ def test_cli_writes_npz_png_and_json(tmp_path):
     out = tmp_path / "out"
     res = cli(SEED_ARM, "--grid", "joint1=0:180:10deg", "--grid", "joint2=-90:90:10deg", "--payload",
               "link2:0:1:0.5@1000,0,0", "--length-unit", "mm", "--load", "link1:0,-1,0@500,0,0", "--verify", "2",
-              "--duration", "0.5", "--json", "-o", out)
+              "--duration", "0.5", "--json", "--save-poses", "-o", out)
     assert res.returncode == 0, res.stderr
     doc = json.loads(res.stdout)
     assert doc["mode"] == "grid" and doc["npose"] == 19 * 19 and doc["npayload"] == 3
@@ -238,10 +238,15 @@ def test_cli_writes_npz_png_and_json(tmp_path):
     assert w1["q"] == [0.0, 0.0] and w1["payload_mass"] == 1.0
     assert len(doc["verification"]) == 2 and all(v["passed"] for v in doc["verification"]) and doc["passed"]
     data = np.load(out / "sweep.npz")
-    assert data["tau"].shape == (361, 3, 2) and data["q"].shape == (361, 2)
+    assert data["tau"].shape == (361, 3, 2) and data["q"].shape == (361, 2) and data["tau"].dtype == np.float32
     assert list(data["joint_names"]) == ["joint1", "joint2"] and tuple(data["grid_shape"]) == (19, 19)
     assert np.allclose(data["axis_joint1"], np.arange(19) * 10 * DEG)
     assert np.all(np.isnan(data["headroom"]))  # the seed arm's motors are unrated
+    # the map (worst payload per pose) is the per-pose torques' worst over the payloads, and the exact worst case
+    assert data["abs_tau_map"].shape == (19, 19, 2)
+    np.testing.assert_allclose(data["abs_tau_map"].reshape(361, 2), np.abs(data["tau"]).max(axis=1), rtol=1e-6)
+    assert data["worst_tau"][0] == pytest.approx(w1["tau"], rel=0, abs=0) and data["worst_tau"].dtype == np.float64
+    assert data["hist_counts"].sum(axis=1).tolist() == [361, 361]
     png = (out / "sweep.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     import matplotlib.image

@@ -54,8 +54,11 @@ loads (world axes; points in the frame of BODY, a body, CAD part or site name):
 
 {LOAD_CONVENTION}
 
-output: DIR/sweep.npz (named SI arrays: q, tau, capacity, headroom, utilisation, payload_mass,
-  joint_names, grid_shape, axis_<joint>, worst_*), DIR/sweep.png (heat map for 2 swept joints
+output: DIR/sweep.npz (named SI arrays: capacity, payload_mass, joint_names, grid_shape,
+  axis_<joint>, worst_* (the worst case per joint), hist_edges and hist_counts (per joint, of the
+  worst payload's |tau| per pose), abs_tau_min/max; a grid: abs_tau_map and headroom_map (float32,
+  grid shape x joints); with --save-poses also every pose: q, tau, headroom, utilisation (float32)),
+  DIR/sweep.png (heat map for 2 swept joints
   of a grid, curves for 1, histograms otherwise; the colour is the worst case over the payloads at
   each pose, headroom red below 0; a joint whose torque is the same in every pose shows that value),
   a table (q in the units of the map's axes: --angle-unit, rad shown as deg; --length-unit) or
@@ -154,8 +157,10 @@ def parse_payload(text: str, arm, *, length_unit: str):
 
 
 def _progress(total: int):
+    """(update(done, n), stage(text), bar): a progress bar on a terminal over the poses, then the output stages
+    (its text says which); no-ops otherwise."""
     if not sys.stderr.isatty() or total < 1:
-        return None, None
+        return None, (lambda text: None), None
     from tqdm import tqdm
 
     bar = tqdm(total=total, desc="sweep", unit="pose", unit_scale=True, file=sys.stderr, leave=False)
@@ -164,7 +169,11 @@ def _progress(total: int):
         bar.n = done
         bar.refresh()
 
-    return update, bar
+    def stage(text: str):
+        bar.set_description_str(f"sweep: {text}")
+        bar.refresh()
+
+    return update, stage, bar
 
 
 def _client(address: str | None):
@@ -237,29 +246,36 @@ def cmd_sweep(args) -> int:
     warnings = [w for w in warnings if w]
     for w in warnings:
         print(f"eqcheck sweep: warning: {w}", file=sys.stderr)
-    spec = make_spec(arm, ranges, samples=samples, seed=args.seed, loads=tuple(loads), payload=payload)
+    spec = make_spec(arm, ranges, samples=samples, seed=args.seed, loads=tuple(loads), payload=payload,
+                     keep_poses=args.save_poses)
     from eqcheck.models.outfile import check_output_dir, make_output_dir
 
     out_dir = check_output_dir(args.output)  # checked now, created only once there is something to write
     client = _client(args.scheduler)
-    update, bar = _progress(spec.npose)
+    update, stage, bar = _progress(spec.npose)
     try:
-        res = sweep(arm, spec, chunk=args.chunk, method=args.method, client=client,
-                    threads=args.threads or os.cpu_count() or 1, progress=update)
+        try:
+            res = sweep(arm, spec, chunk=args.chunk, method=args.method, client=client,
+                        threads=args.threads or os.cpu_count() or 1, progress=update, keep_poses=args.save_poses,
+                        ncandidate=max(64, args.verify))
+        finally:
+            if client is not None:
+                client.close()
+        stage("writing sweep.npz")
+        make_output_dir(out_dir)
+        npz = save_npz(res, out_dir / "sweep.npz", save_poses=args.save_poses)
+        stage("drawing sweep.png")
+        angle_shown, length_shown = shown_units(args)
+        png = plot_map(res, out_dir / "sweep.png", angle_unit=angle_shown, length_unit=length_shown,
+                       title=f"{arm.name}: {spec.mode} sweep, {sweep_size(spec.npose, len(spec.payload_masses))}")
+        checks = []
+        if args.verify:
+            stage(f"verifying the {args.verify} worst poses in MuJoCo")
+            checks = verify(res, arm, model, args.verify, duration=args.duration, timestep=args.timestep,
+                            tolerance=args.tolerance)
     finally:
         if bar is not None:
             bar.close()
-        if client is not None:
-            client.close()
-    make_output_dir(out_dir)
-    npz = save_npz(res, out_dir / "sweep.npz")
-    angle_shown, length_shown = shown_units(args)
-    png = plot_map(res, out_dir / "sweep.png", angle_unit=angle_shown, length_unit=length_shown,
-                   title=f"{arm.name}: {spec.mode} sweep, {sweep_size(spec.npose, len(spec.payload_masses))}")
-    checks = []
-    if args.verify:
-        checks = verify(res, arm, model, args.verify, duration=args.duration, timestep=args.timestep,
-                        tolerance=args.tolerance)
     worst = res.worst()
     over = [w["joint"] for w in worst if w["headroom"] is not None and w["headroom"] < 0]
     passed = all(c.held for c in checks) and not over
@@ -362,6 +378,10 @@ def register(subparsers) -> None:
     p.add_argument("--threads", type=int, metavar="N", help="local threads for the chunks (default: all cores)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
                    help="run the chunks on this Dask scheduler (default: locally, in-process)")
+    p.add_argument("--save-poses", action="store_true",
+                   help="also write every pose and torque to sweep.npz (q, tau, headroom, utilisation as float32; "
+                        "2e6 poses of 7 joints: ~220 MB). Default: what the sweep reports (worst cases, "
+                        "histograms, the map of a grid)")
     p.add_argument("--json", action="store_true", help="print one JSON object (SI units) instead of the table")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="directory for sweep.npz and sweep.png")
     p.set_defaults(func=cmd_sweep)

@@ -296,9 +296,11 @@ def map_figure(result, *, angle_unit: str = "deg", length_unit: str = "m", title
     spec = result.spec
     nq = len(result.joint_names)
     swept = spec.swept_joints
-    absd = np.abs(result.tau).max(axis=1)  # worst payload per pose: (npose x nq)
+    mapped = spec.mode == "grid" and len(swept) in (1, 2)
+    absd = result.pose_map() if mapped else None  # worst payload per pose: (npose x nq); histograms otherwise
     rated = np.isfinite(result.capacity)
-    scale = float(np.max(absd)) if absd.size else 0.0
+    hi = result.summary.hi
+    scale = float(np.max(hi[np.isfinite(hi)], initial=0.0))
     ncol = min(nq, 3) or 1
     nrow = max(1, math.ceil(nq / ncol))
     fig = new_figure(int(480 * ncol), int(430 * nrow + 50))
@@ -308,10 +310,11 @@ def map_figure(result, *, angle_unit: str = "deg", length_unit: str = "m", title
         ax = axes[j // ncol][j % ncol]
         name = result.joint_names[j]
         eff = "N" if result.joint_kinds[j] == PRISMATIC else "N m"
-        val = result.capacity[j] - absd[:, j] if rated[j] else absd[:, j]
         what = "headroom" if rated[j] else "|tau| (unrated)"
         label = f"{what} [{eff}]"
-        constant = val.size == 0 or float(np.ptp(val)) <= CONSTANT_REL * max(scale, 1e-300)
+        if mapped:
+            val = result.capacity[j] - absd[:, j] if rated[j] else absd[:, j]
+            constant = val.size == 0 or float(np.ptp(val)) <= CONSTANT_REL * max(scale, 1e-300)
         w = worst[j]
         star = f"worst |tau| {w['abs_tau']:.4g} {eff} ({w['payload_mass']:g} kg)"
         if spec.mode == "grid" and len(swept) == 2:
@@ -350,14 +353,15 @@ def map_figure(result, *, angle_unit: str = "deg", length_unit: str = "m", title
         elif spec.mode == "grid" and len(swept) == 1:
             a = swept[0]
             fa, ua = _display(result.joint_kinds[a], angle_unit, length_unit)
-            ax.plot(result.q[:, a] / fa, val, "-", label=what + (" (the same in every pose)" if constant else ""))
+            ax.plot(spec.axes[a].values() / fa, val, "-", label=what + (" (the same in every pose)" if constant else ""))
             ax.set_xlabel(f"{result.joint_names[a]} [{ua}]")
             ax.set_ylabel(label)
             if rated[j]:
                 ax.axhline(0.0, color="r", lw=0.8, label="zero headroom: |tau| = capacity")
             ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), borderaxespad=0)
         else:
-            ax.hist(absd[:, j], bins=60, color="tab:blue", alpha=0.8)
+            edges, counts = result.histogram(j)  # counted as the chunks finished (`SweepSummary`)
+            ax.stairs(counts, edges, fill=True, color="tab:blue", alpha=0.8)
             if rated[j]:
                 ax.axvline(result.capacity[j], color="r", lw=1.2, label="capacity")
                 ax.legend(fontsize=7)
@@ -367,7 +371,7 @@ def map_figure(result, *, angle_unit: str = "deg", length_unit: str = "m", title
         ax.set_title(f"{name}: worst |tau| = {w['abs_tau']:.4g} {eff}", fontsize=9)
     for j in range(nq, nrow * ncol):
         axes[j // ncol][j % ncol].axis("off")
-    head = title or f"{spec.mode} sweep: {sweep_size(result.q.shape[0], len(result.payload_masses))}"
+    head = title or f"{spec.mode} sweep: {sweep_size(spec.npose, len(result.payload_masses))}"
     fig.suptitle(f"{head}\n{_payload_text(result.payload_masses)}", fontsize=10)
     return fig
 

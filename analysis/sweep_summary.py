@@ -1,0 +1,214 @@
+"""What a sweep reports, gathered chunk by chunk: nothing of the size of the sweep has to be kept.
+
+A sweep of 2e6 poses of a 7-joint arm has 112 MB of torques per payload mass; what its
+users read is much smaller. `SweepSummary.add` takes the torques of one chunk of poses
+(m x npayload x nq, any order of chunks, from any thread) and keeps:
+
+* per joint the worst case: the largest |tau_j| over every pose and payload, the first
+  one (lowest flat index ``pose * npayload + payload``) when several are equal, and the
+  torques of all joints there;
+* the candidates for the worst poses of `worst_cases`: per joint the ``ncandidate``
+  largest |tau_j| (ties: the lowest flat index first) with the tau of every joint.
+  The ``k`` poses with the largest score ``max_j |tau_j| / ref_j`` (ref_j > 0 fixed per
+  joint, ties: the lowest index) are among them for any ref when ``ncandidate >= k``: a
+  pose beaten on its own scoring joint by k others is beaten by those k on the score;
+* per joint the histogram of the worst payload's |tau| per pose, counted exactly in
+  `FINE_BINS` bins over [0, R), R a power of two above the largest value seen, doubled
+  (pairs of bins merged, exactly: the bin of x is floor(x FINE_BINS / R)) as larger ones
+  arrive; `histogram` shows it in about `SHOWN_BINS` bins;
+* per joint the least and largest worst-payload |tau| over the poses;
+* optionally (grid sweeps: the map) the worst payload's |tau| of every pose (npose x nq).
+
+Units: whatever the torques are in (SI: N m or N).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import numpy as np
+
+__all__ = ["SweepSummary", "FINE_BINS", "SHOWN_BINS"]
+
+FINE_BINS = 4096
+SHOWN_BINS = 60
+
+
+class SweepSummary:
+    """Worst cases, candidates, histograms and the optional map of a sweep (see the module docstring)."""
+
+    def __init__(self, npose: int, npayload: int, nq: int, *, ncandidate: int = 64, keep_map: bool = False):
+        self.npose, self.npayload, self.nq = int(npose), int(npayload), int(nq)
+        self.ncandidate = max(int(ncandidate), 1)
+        self.best = np.full(nq, -np.inf)  # largest |tau_j| so far (NaN, once seen, stays: as np.argmax)
+        self.best_flat = np.full(nq, np.iinfo(np.int64).max, np.int64)
+        self.best_tau = np.full((nq, nq), np.nan)  # row j: tau of every joint at joint j's worst case
+        self.lo = np.full(nq, np.inf)
+        self.hi = np.full(nq, -np.inf)
+        self.range = np.zeros(nq)  # R per joint, 0 before any finite value
+        self.counts = np.zeros((nq, FINE_BINS), np.int64)
+        self.map = np.empty((self.npose, nq)) if keep_map else None
+        self._cand: list[tuple[np.ndarray, np.ndarray]] = []  # (flat indices (c,), tau rows (c x nq))
+        self._cand_rows = 0
+        self.poses_done = 0
+        self._lock = threading.Lock()
+
+    # -- accumulation -----------------------------------------------------------------------------------------
+    def add(self, start: int, tau: np.ndarray) -> None:
+        """The torques ``tau`` (m x npayload x nq) of poses ``start .. start + m - 1``. Thread-safe."""
+        tau = np.asarray(tau, float)
+        m, nq = tau.shape[0], self.nq
+        if m == 0 or nq == 0:
+            with self._lock:
+                self.poses_done += m
+            return
+        absd = np.abs(tau)
+        flat = absd.reshape(-1, nq)  # (m npayload) x nq, row = pose * npayload + payload
+        base = start * self.npayload
+        k = _argmax(flat)
+        vals = flat[k, np.arange(nq)]
+        rows = tau.reshape(-1, nq)[k]
+        cand = self._top(flat)
+        signed = tau.reshape(-1, nq)
+        per_pose = absd.max(axis=1)  # the worst payload of each pose (m x nq); NaN propagates
+        finite = np.isfinite(per_pose)
+        lo = np.where(finite, per_pose, np.inf).min(axis=0)
+        hi = np.where(finite, per_pose, -np.inf).max(axis=0)
+        if self.map is not None:
+            self.map[start:start + m] = per_pose
+        with self._lock:
+            for j in range(nq):
+                if _beats(vals[j], base + k[j], self.best[j], self.best_flat[j]):
+                    self.best[j], self.best_flat[j], self.best_tau[j] = vals[j], base + k[j], rows[j]
+            self._cand.append((base + cand, signed[cand]))
+            self._cand_rows += len(cand)
+            if self._cand_rows > 64 * self.ncandidate * nq:
+                self._merge()
+            self.lo, self.hi = np.minimum(self.lo, lo), np.maximum(self.hi, hi)
+            self._count(per_pose, finite, hi)
+            self.poses_done += m
+
+    def _top(self, flat: np.ndarray) -> np.ndarray:
+        """Rows of ``flat`` among the ``ncandidate`` largest of some column (ties: lowest row first), sorted."""
+        n, nq = flat.shape
+        c = min(self.ncandidate, n)
+        if c == n:
+            return np.arange(n)
+        keep = []
+        for j in range(nq):
+            col = flat[:, j]
+            if np.isnan(col).any():  # NaN is the largest, as in np.argmax: take NaN rows first, lowest first
+                col = np.where(np.isnan(col), np.inf, col)
+            thr = np.partition(col, n - c)[n - c]
+            above = np.flatnonzero(col > thr)
+            keep.append(above)
+            keep.append(np.flatnonzero(col == thr)[: c - len(above)])
+        return np.unique(np.concatenate(keep))
+
+    def _merge(self) -> None:
+        idx = np.concatenate([c[0] for c in self._cand])
+        rows = np.concatenate([c[1] for c in self._cand])
+        order = np.argsort(idx, kind="stable")
+        idx, rows = idx[order], rows[order]
+        sel = self._top(np.abs(rows))
+        self._cand = [(idx[sel], rows[sel])]
+        self._cand_rows = len(sel)
+
+    def _count(self, per_pose: np.ndarray, finite: np.ndarray, hi: np.ndarray) -> None:
+        for j in range(self.nq):
+            if not np.isfinite(hi[j]):
+                continue
+            r = self.range[j]
+            if r == 0.0:
+                r = 2.0 ** math.ceil(math.log2(hi[j])) if hi[j] > 0 else 1.0
+            while hi[j] >= r:  # double: merge pairs of bins (exact, R / FINE_BINS is a power of two)
+                c = self.counts[j]
+                c[: FINE_BINS // 2] = c[0::2] + c[1::2]
+                c[FINE_BINS // 2:] = 0
+                r *= 2.0
+            self.range[j] = r
+            x = per_pose[finite[:, j], j]
+            b = np.floor(x * (FINE_BINS / r)).astype(np.int64)  # exact: a power-of-two scale
+            self.counts[j] += np.bincount(b, minlength=FINE_BINS)
+
+    # -- what the sweep reports ------------------------------------------------------------------------------
+    def worst_flat(self) -> np.ndarray:
+        """Per joint the flat index (pose * npayload + payload) of the largest |tau_j| (nq,)."""
+        return self.best_flat.copy()
+
+    def candidates(self) -> tuple[np.ndarray, np.ndarray]:
+        """(flat indices (c,), tau rows (c x nq)), sorted by flat index."""
+        with self._lock:
+            if len(self._cand) != 1:
+                if not self._cand:
+                    return np.zeros(0, np.int64), np.zeros((0, self.nq))
+                self._merge()
+            return self._cand[0]
+
+    def worst_cases(self, k: int, capacity: np.ndarray) -> list[tuple[int, int]]:
+        """The ``k`` worst (pose, payload) pairs: every joint's worst case first (the most critical first), then
+        the largest score ``max_j |tau_j| / ref_j`` (ref_j the capacity of a rated joint, else its largest
+        |tau_j| over the sweep), without duplicates; ties by the lowest flat index."""
+        if k > self.ncandidate:
+            raise ValueError(f"worst_cases: k = {k} is more than the {self.ncandidate} candidates kept per joint")
+        if k <= 0 or self.nq == 0 or self.poses_done == 0:
+            return []
+        idx, rows = self.candidates()
+        ref = np.where(np.isfinite(capacity), capacity, self.best)
+        ref = np.where(ref > 0, ref, 1.0)
+        score = (np.abs(rows) / ref).max(axis=1)
+        score = np.where(np.isnan(score), np.inf, score)
+        where = {int(f): i for i, f in enumerate(idx.tolist())}
+        worst = [int(f) for f in self.best_flat]
+        order = sorted(range(self.nq), key=lambda j: -score[where[worst[j]]])  # stable: joint order on ties
+        picks: list[int] = []
+        for j in order:
+            if worst[j] not in picks:
+                picks.append(worst[j])
+        for i in np.lexsort((idx, -score)).tolist():
+            if len(picks) >= k:
+                break
+            if int(idx[i]) not in picks:
+                picks.append(int(idx[i]))
+        return [divmod(f, self.npayload) for f in picks[:k]]
+
+    def torque(self, flat: int) -> np.ndarray:
+        """tau (nq,) at flat index ``flat`` (pose * npayload + payload), a worst case or a candidate (KeyError
+        for any other: the summary keeps no other)."""
+        for j in range(self.nq):
+            if int(self.best_flat[j]) == flat:
+                return self.best_tau[j].copy()
+        idx, rows = self.candidates()
+        i = int(np.searchsorted(idx, flat))
+        if i < len(idx) and int(idx[i]) == flat:
+            return rows[i].copy()
+        raise KeyError(f"pose-payload {flat} is neither a worst case nor a candidate of this sweep")
+
+    def histogram(self, j: int, bins: int = SHOWN_BINS) -> tuple[np.ndarray, np.ndarray]:
+        """(edges (nb + 1,), counts (nb,)) of the worst payload's |tau_j| per pose, about ``bins`` bins over
+        [0, the largest value], each a whole number of the exact fine bins."""
+        r = self.range[j]
+        if r == 0.0:
+            return np.array([0.0, 1.0]), np.zeros(1, np.int64)
+        width = r / FINE_BINS
+        nf = min(int(self.hi[j] // width) + 1, FINE_BINS)
+        g = max(1, -(-nf // max(bins, 1)))
+        nb = -(-nf // g)
+        c = np.zeros(nb * g, np.int64)
+        c[:nf] = self.counts[j, :nf]
+        return np.arange(nb + 1) * (g * width), c.reshape(nb, g).sum(axis=1)
+
+
+def _argmax(flat: np.ndarray) -> np.ndarray:
+    """np.argmax per column (the first maximum; a NaN is the maximum)."""
+    return np.argmax(flat, axis=0)
+
+
+def _beats(v: float, f: int, best: float, best_f: int) -> bool:
+    """Does (value v, flat index f) come before the best so far? Larger first, NaN largest, then lower index."""
+    if math.isnan(best):
+        return math.isnan(v) and f < best_f
+    if math.isnan(v):
+        return True
+    return v > best or (v == best and f < best_f)
