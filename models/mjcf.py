@@ -475,9 +475,12 @@ def load_arm(path: str | Path) -> ArmModel:
 
         return read_cad(path)
     if kind == "urdf":
+        from eqcheck.models.bounds import check_arm
         from eqcheck.models.urdf import read_urdf
 
-        return read_urdf(path)
+        arm = read_urdf(path)
+        check_arm(arm, str(path))  # the bounds of models.bounds, as for CAD and MJCF files
+        return arm
     return arm_from_mjcf(path)
 
 

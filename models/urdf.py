@@ -37,7 +37,7 @@ import numpy as np
 
 from eqcheck.models.arm import PRISMATIC, REVOLUTE, ArmModel, Body, Geometry, Joint, Motor, PartFrame
 from eqcheck.models.errors import InputError, fmt, not_a_file
-from eqcheck.models.transforms import as_tuple, combine_inertials, inertia_problem, mat_to_quat
+from eqcheck.models.transforms import as_tuple, combine_inertials, inertia_problem, mat_to_quat, unit_vector
 
 __all__ = ["read_urdf", "rpy_to_mat", "GRAVITY"]
 
@@ -178,10 +178,9 @@ class _Reader:
         rng, effort, damping, friction = None, None, 0.0, 0.0
         if kind is not None:
             axis = self.numbers(el.find("axis"), "xyz", f"{where} axis", 3, (1, 0, 0))
-            n = float(np.linalg.norm(axis))
-            if n == 0.0:
+            if not np.any(axis):
                 raise self.error(f"{where} axis", "xyz has zero length")
-            axis = axis / n
+            axis = unit_vector(axis)  # scaled first: no overflow or underflow of the norm
             lim = el.find("limit")
             effort = self.number(lim, "effort", f"{where} limit")
             if effort is not None and effort < 0:

@@ -1,8 +1,13 @@
 """The MuJoCo model an equilibrium check runs, with nothing left that could hold the arm.
 
-Joint limits, contacts, equality constraints, friction loss, springs, dampers
-and gravity compensation can each hold a wrong torque still. They are switched
-off here (and said so in ``notes``); actuators that are not pure torque motors
+Joint and tendon limits, contacts, equality constraints, friction loss, springs,
+dampers (of joints and tendons), gravity compensation and fluid forces (density,
+viscosity, wind) can each hold a wrong torque still or slow its drift. They are
+switched off here (and said so in ``notes``): limits, contacts, equalities, friction
+loss, springs and dampers by MuJoCo's disable flags (with both the spring and the
+damper flag set MuJoCo skips every passive force, fluid forces included), and the
+fluid's density, viscosity and wind are also set to zero in the check's model, so
+that no fluid force acts whatever a later MuJoCo gates by those flags; actuators that are not pure torque motors
 (position servos, filters) are turned into motors so that the control is the
 joint effort itself; joints without a motor get one. Clamping of the control is
 left to MuJoCo, and a torque beyond the rating is reported as saturation.
@@ -207,6 +212,11 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
                      "whose motors apply the holding torques")
     for label, note in _held_by(model):
         switch_off(label, note)
+    model.opt.density, model.opt.viscosity, model.opt.wind = 0.0, 0.0, np.zeros(3)  # no fluid forces (noted above)
+    if np.any(model.jnt_actfrclimited):
+        limited = _names(model, mujoco.mjtObj.mjOBJ_JOINT, np.flatnonzero(model.jnt_actfrclimited))
+        notes.append(f"joints {limited} limit their actuators' force (actuatorfrcrange): kept, so a torque beyond "
+                     "it is not applied and the drift shows it")
     if np.any(model.body_gravcomp != 0):
         names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i) for i in np.flatnonzero(model.body_gravcomp)]
         model.body_gravcomp[:] = 0
@@ -242,14 +252,24 @@ def _servo_kind(a) -> str:
     return "non-motor"
 
 
+def _names(model: mujoco.MjModel, kind, ids) -> list[str]:
+    return [mujoco.mj_id2name(model, kind, int(i)) or f"#{int(i)}" for i in ids]
+
+
+def _any_row(a) -> np.ndarray:
+    """Per element (first axis): any nonzero coefficient (scalars or polynomial rows)."""
+    a = np.asarray(a)
+    return np.any(a.reshape(len(a), -1) != 0, axis=1) if a.size else np.zeros(len(a), bool)
+
+
 def _held_by(model: mujoco.MjModel) -> list[tuple[str, str]]:
-    """(short label, note) of what the source model had that could hold the arm (now switched off)."""
+    """(short label, note) of what the source model had that could hold the arm or slow its drift (now off)."""
     out = []
     if np.any(model.jnt_limited):
         out.append(("joint limits", "joint limits switched off for the check (a limit can hold a wrong torque)"))
-    if np.any(model.dof_damping != 0):
+    if np.any(_any_row(model.dof_damping)) or np.any(_any_row(model.dof_dampingpoly)):
         out.append(("joint damping", "joint damping switched off for the check (it would slow the drift)"))
-    if np.any(model.jnt_stiffness != 0):
+    if np.any(_any_row(model.jnt_stiffness)) or np.any(_any_row(model.jnt_stiffnesspoly)):
         out.append(("joint springs", "joint springs switched off for the check"))
     if np.any(model.dof_frictionloss != 0):
         out.append(("joint friction loss",
@@ -260,4 +280,25 @@ def _held_by(model: mujoco.MjModel) -> list[tuple[str, str]]:
     if colliding:
         out.append((f"contacts ({colliding} geoms)",
                     f"contacts switched off for the check ({colliding} geoms could collide)"))
+    if model.ntendon:
+        T = mujoco.mjtObj.mjOBJ_TENDON
+        for what, mask, why in (
+            ("springs (stiffness)", _any_row(model.tendon_stiffness) | _any_row(model.tendon_stiffnesspoly),
+             "a spring can hold a wrong torque"),
+            ("damping", _any_row(model.tendon_damping) | _any_row(model.tendon_dampingpoly),
+             "it would slow the drift"),
+            ("limits", np.asarray(model.tendon_limited) != 0, "a limited tendon can hold a wrong torque"),
+            ("friction loss", _any_row(model.tendon_frictionloss), "it would hold a wrong torque"),
+        ):
+            if np.any(mask):
+                names = _names(model, T, np.flatnonzero(mask))
+                out.append((f"tendon {what.split(' ')[0]} ({', '.join(names)})",
+                            f"tendon {what} of {names} switched off for the check ({why})"))
+    fluid = [f"{k} {v:g}" for k, v in (("density", model.opt.density), ("viscosity", model.opt.viscosity)) if v]
+    if np.any(model.opt.wind):
+        fluid.append(f"wind {list(map(float, model.opt.wind))} m/s")
+    if fluid:
+        out.append((f"fluid forces ({', '.join(f.split(' ')[0] for f in fluid)})",
+                    f"fluid forces switched off for the check ({', '.join(fluid)}: drag would slow the drift, "
+                    "wind would push the arm)"))
     return out

@@ -241,3 +241,28 @@ def test_bounds_are_mujocos_and_keep_products_finite():
     section = doc[doc.index("## Bounds"):]
     for kind, (limit, unit) in bounds.LIMITS.items():
         assert re.search(rf"{kind}.*{limit:g}".replace("+", r"\+"), section), kind
+
+
+URDF = """<robot name="r"><link name="world"/>
+<link name="a"><inertial><origin xyz="{com}"/><mass value="{mass}"/>
+<inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link>
+<joint name="j" type="continuous"><parent link="world"/><child link="a"/><axis xyz="{axis}"/></joint></robot>"""
+
+
+@pytest.mark.parametrize("mass,com,field,needle", [
+    ("1e-300", "0 0 0", "body 'a'.mass", "below MuJoCo's mjMINVAL"),
+    ("1e300", "0 0 0", "body 'a'.mass", "|mass|"),
+    ("1", "1e300 0 0", "body 'a'.com[0]", "|length|"),
+])
+def test_urdf_numbers_beyond_bounds(tmp_path, mass, com, field, needle):
+    p = write(tmp_path, "u.urdf", URDF.format(mass=mass, com=com, axis="0 0 1"))
+    with pytest.raises(InputError) as e:
+        load_arm(p)
+    one_line(e.value, p, field, needle)
+
+
+@pytest.mark.parametrize("axis,expected", [("1e308 1e308 0", (math.sqrt(0.5), math.sqrt(0.5), 0.0)),
+                                           ("0 0 1e-320", (0.0, 0.0, 1.0))])
+def test_urdf_extreme_axes_are_directions(tmp_path, axis, expected):
+    arm = load_arm(write(tmp_path, "u.urdf", URDF.format(mass="1", com="0 0 0", axis=axis)))
+    assert np.allclose(arm.joints[0].axis, expected, atol=1e-12)
