@@ -282,17 +282,17 @@ def _held_by(model: mujoco.MjModel) -> list[tuple[str, str]]:
                     f"contacts switched off for the check ({colliding} geoms could collide)"))
     if model.ntendon:
         T = mujoco.mjtObj.mjOBJ_TENDON
-        for what, mask, why in (
-            ("springs (stiffness)", _any_row(model.tendon_stiffness) | _any_row(model.tendon_stiffnesspoly),
+        for label, what, mask, why in (
+            ("springs", "springs (stiffness)", _any_row(model.tendon_stiffness) | _any_row(model.tendon_stiffnesspoly),
              "a spring can hold a wrong torque"),
-            ("damping", _any_row(model.tendon_damping) | _any_row(model.tendon_dampingpoly),
+            ("damping", "damping", _any_row(model.tendon_damping) | _any_row(model.tendon_dampingpoly),
              "it would slow the drift"),
-            ("limits", np.asarray(model.tendon_limited) != 0, "a limited tendon can hold a wrong torque"),
-            ("friction loss", _any_row(model.tendon_frictionloss), "it would hold a wrong torque"),
+            ("limits", "limits", np.asarray(model.tendon_limited) != 0, "a limited tendon can hold a wrong torque"),
+            ("friction loss", "friction loss", _any_row(model.tendon_frictionloss), "it would hold a wrong torque"),
         ):
             if np.any(mask):
                 names = _names(model, T, np.flatnonzero(mask))
-                out.append((f"tendon {what.split(' ')[0]} ({', '.join(names)})",
+                out.append((f"tendon {label} ({', '.join(names)})",
                             f"tendon {what} of {names} switched off for the check ({why})"))
     fluid = [f"{k} {v:g}" for k, v in (("density", model.opt.density), ("viscosity", model.opt.viscosity)) if v]
     if np.any(model.opt.wind):
