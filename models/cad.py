@@ -159,11 +159,16 @@ def _shape(r: Reader | None, u: Units) -> Geometry | None:
 def read_part(r: Reader, u: Units) -> Part:
     r.check_keys(PART_KEYS)
     name = r.string("name")
-    mass = r.number("mass", positive=True, bound=("mass", u.mass)) * u.mass
+    mass = r.number("mass", nonnegative=True, bound=("mass", u.mass)) * u.mass
     com = np.asarray(r.vector("com", 3, [0.0, 0.0, 0.0], bound=("length", u.length))) * u.length
     moments = r.vector("inertia", bound=("inertia", u.inertia))
     products = r.vector("products", 3, [0.0, 0.0, 0.0], bound=("inertia", u.inertia))
     inertia = inertia_matrix(moments, products) * u.inertia
+    if mass == 0.0:  # a massless reference part (a frame, a part without material): it adds nothing
+        if np.any(inertia):
+            raise r.error("inertia", f"a massless part (mass = 0) must have zero inertia, got {fmt(list(moments))} "
+                                     f"with products {fmt(list(products))}")
+        return Part(name, 0.0, com, inertia, _shape(r.sub("shape", None), u), r.path)
     problem = inertia_problem(inertia)
     if problem:
         raise r.error("inertia", f"inertia {fmt(list(moments))} with products {fmt(list(products))} {problem}")
@@ -339,11 +344,12 @@ def _assemble(file, name, ground, parts, conns, order, gravity, motors) -> ArmMo
         for p in members:
             pos, rot = pose[p]
             part = parts[p]
-            items.append((part.mass, pos + rot @ part.com, rot @ part.inertia @ rot.T))
+            if part.mass > 0:  # massless reference parts add nothing (their frames stay named frames)
+                items.append((part.mass, pos + rot @ part.com, rot @ part.inertia @ rot.T))
             frames.append(PartFrame(p, as_tuple(pos), mat_to_quat(rot)))
             if part.shape is not None:
                 geoms.append(_place_geometry(part.shape, pos, rot))
-        mass, com, inertia = combine_inertials(items)
+        mass, com, inertia = combine_inertials(items) if items else (0.0, np.zeros(3), np.zeros((3, 3)))
         c = incoming.get(r)
         if c is not None:  # a moving body: MuJoCo needs its mass and inertia above mjMINVAL
             check_body_mass(file, parts[r].field, mass, inertia,

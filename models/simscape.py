@@ -302,7 +302,7 @@ def _split(df: DataFile, line: int, inner: str, what: str) -> tuple[str, str]:
     return base, follower
 
 
-_ID_FRAME = re.compile(r"^(B|F|RootGround|AssemblyGround)\[(.*)\]$", re.S)
+_ID_FRAME = re.compile(r"^(B|F|RootGround|AssemblyGround|SixDofRigidTransform)\[(.*)\]$", re.S)
 _ID_JOINT = re.compile(r"^\[(.*)\]$", re.S)
 _SW_INSTANCE = re.compile(r"^(.*)-\d+$", re.S)
 
@@ -356,12 +356,19 @@ def read_simscape(datafile: str | Path, *, xml=None, gravity=None) -> SimscapeIm
     # -- frames ------------------------------------------------------------------------
     frames: dict[tuple[str, str], _Frame] = {}
     ag: list[_Frame] = []
+    floating: dict[str, tuple[str, int]] = {}  # instance on a six-DoF joint -> (where it is said, line)
     for e in df.entries("RigidTransform"):
         m = _ID_FRAME.match(e.id)
         if not m:
             raise _entry_error(df, e, "unknown kind of RigidTransform ID: expected B[base:-:follower], "
-                                      "F[base:-:follower], RootGround[instance] or AssemblyGround[sub:instance]")
+                                      "F[base:-:follower], RootGround[instance], AssemblyGround[sub:instance] or "
+                                      "SixDofRigidTransform[instance]")
         kind, inner = m.group(1), m.group(2)
+        if kind == "SixDofRigidTransform":  # a free-floating instance placed in the world: no holding torque
+            if not inner:
+                raise _entry_error(df, e, "SixDofRigidTransform[] names no instance")
+            floating.setdefault(inner, (f"{e.label} {e.id}, line {e.line}", e.line))
+            continue
         fr = _Frame(e, kind, inner, _rigid_transform(df, e))
         if kind in ("B", "F"):
             _split(df, e.line, inner, "the ID")
@@ -396,6 +403,10 @@ def read_simscape(datafile: str | Path, *, xml=None, gravity=None) -> SimscapeIm
                 cut_joints.append(inner)
                 warnings.append(f"cut joint {array}({e.index}) [{inner}] (line {e.line}) closes a kinematic loop: "
                                 "left out (the model is the open tree; the loop constraint is not checked)")
+            elif array == "SixDofJoint":  # the side it frees is left out below, with its mass
+                for side in inner.split(SEP):
+                    if side:
+                        floating.setdefault(side, (f"{e.label} [{inner}], line {e.line}", e.line))
             elif array not in SUPPORTED_JOINTS:
                 raise _entry_error(df, e, f"unsupported joint type {array}: only RevoluteJoint and PrismaticJoint "
                                           "can be imported (the CAD format has one-degree-of-freedom joints)")
@@ -418,7 +429,7 @@ def read_simscape(datafile: str | Path, *, xml=None, gravity=None) -> SimscapeIm
                                      f"weld {b.entry.label}/{f.entry.label}, line {b.entry.line}", b.entry.line))
             continue
         je, array = j
-        if je.cut:
+        if je.cut or array == "SixDofJoint":
             continue
         kind, pos_field = SUPPORTED_JOINTS[array]
         pf = je.get(pos_field)
@@ -429,8 +440,8 @@ def read_simscape(datafile: str | Path, *, xml=None, gravity=None) -> SimscapeIm
             position = float(pf.value)
         conns.append(_Connection(inner, base, follower, b.pose, f.pose, kind, position,
                                  f"{je.label}, line {je.line}", je.line, je))
-    for inner, (je, _array) in joints.items():
-        if ("B", inner) not in frames and not je.cut:
+    for inner, (je, array) in joints.items():
+        if ("B", inner) not in frames and not je.cut and array != "SixDofJoint":
             raise _entry_error(df, je, f"no B[{inner}] / F[{inner}] RigidTransform pair defines this joint's frames")
     for (k, inner), fr in frames.items():
         if k == "RootGround":
@@ -443,11 +454,14 @@ def read_simscape(datafile: str | Path, *, xml=None, gravity=None) -> SimscapeIm
         for side in (c.base, c.follower):
             if side != WORLD and side not in nodes:
                 nodes[side] = _Node(side, line=c.line)
-    for inner, (je, _array) in joints.items():
-        if je.cut:
+    for inner, (je, array) in joints.items():
+        if je.cut or array == "SixDofJoint":
             for side in inner.split(SEP):
                 if side and side not in nodes:
                     nodes[side] = _Node(side, line=je.line)
+    for inner in floating:
+        if inner not in nodes:
+            nodes[inner] = _Node(inner, line=floating[inner][1])
     known = set(nodes) | {fr.inner for fr in ag}
     parent_of: dict[str, str] = {}
     children: dict[str, list[_Frame]] = {}
@@ -543,6 +557,10 @@ def read_simscape(datafile: str | Path, *, xml=None, gravity=None) -> SimscapeIm
             warnings.append(f"Solid {s.label} {sid!r} (line {s.line}) is used by no instance (ignored)")
 
     _name_parts(parts)
+    massless = [p.name for p in parts if p.mass == 0.0]
+    if massless:
+        warnings.append(f"massless parts (mass 0, CoM 0, MoI 0: reference parts without material) add nothing to "
+                        f"the statics: {massless}")
 
     # -- the spanning tree, outward from the world -------------------------------------
     root = {k: k for k in [WORLD, *nodes]}
@@ -582,6 +600,7 @@ def read_simscape(datafile: str | Path, *, xml=None, gravity=None) -> SimscapeIm
                 reached.add(edges[-1].child)
                 nxt.append(edges[-1].child)
         frontier = nxt
+    _leave_out_floating(nodes, parts, tree, reached, floating, warnings)
     loose = [k for k in nodes if k not in reached]
     if loose:
         raise _err(df, nodes[loose[0]].line, f"not connected to the ground: {loose} (every instance needs a chain "
@@ -616,6 +635,34 @@ def read_simscape(datafile: str | Path, *, xml=None, gravity=None) -> SimscapeIm
     return imp
 
 
+def _leave_out_floating(nodes: dict, parts: list, tree: list, reached: set, floating: dict, warnings: list) -> None:
+    """Drop the instances on six-DoF joints that nothing connects to the ground, with what hangs on them.
+
+    A free-floating part has no static holding torque; it is left out of the model (as a cut joint's loop
+    is), and a warning names each such part and its mass, so that no weight goes missing silently.
+    """
+    for start in [k for k in floating if k in nodes and k not in reached]:
+        group, frontier = [start], [start]
+        while frontier:
+            n = frontier.pop()
+            for c in tree:
+                other = c.follower if c.base == n else c.base if c.follower == n else None
+                if other is not None and other in nodes and other not in reached and other not in group:
+                    group.append(other)
+                    frontier.append(other)
+        gone = [p for p in parts if p.node in group]
+        mass = sum(p.mass for p in gone)
+        names = ", ".join(f"{p.name} ({p.mass:.6g} kg)" for p in gone)
+        warnings.append(f"instance {start!r} is on a six-DoF joint ({floating[start][0]}): free-floating, it has no "
+                        f"holding torque and is left out of the model with what is connected to it: {names}; "
+                        f"total {mass:.6g} kg is not in the statics (attach it in the CAD assembly if it belongs "
+                        "to the arm)")
+        for p in gone:
+            parts.remove(p)
+        for n in group:
+            del nodes[n]
+
+
 def _model_name(path: Path) -> str:
     stem = path.name
     for suffix in ("_DataFile.m", ".m"):
@@ -629,11 +676,14 @@ def _mass_properties(df: DataFile, s: Entry) -> tuple[float, np.ndarray, np.ndar
         if s.get(name) is None:
             raise _entry_error(df, s, f"has no {name} (only the Custom inertia type is read)")
     mass = float(s.get("mass").value)
-    if not mass > 0:
-        raise _err(df, s.get("mass").line, f"{s.label} {s.id!r}: mass must be positive, got {mass!r}")
     com = np.asarray(s.get("CoM").value, float)
     moi = s.get("MoI").value
     poi = s.get("PoI").value if s.get("PoI") is not None else (0.0, 0.0, 0.0)
+    if mass == 0.0 and not np.any(com) and not np.any(moi) and not np.any(poi):
+        return 0.0, np.zeros(3), np.zeros((3, 3))  # a reference part without material: it adds nothing
+    if not mass > 0:
+        raise _err(df, s.get("mass").line, f"{s.label} {s.id!r}: mass must be positive (or mass, CoM, MoI and PoI "
+                                           f"all 0 for a massless reference part), got mass {mass!r}")
     inertia = inertia_matrix(moi, poi)
     problem = inertia_problem(inertia)
     if problem:

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from eqcheck.models.arm import PRISMATIC, REVOLUTE, ArmModel, Body, Geometry, Joint, Motor, PartFrame
+from eqcheck.models.bounds import check_arm
 from eqcheck.models.errors import InputError, fmt, not_a_file
 from eqcheck.models.transforms import as_tuple, combine_inertials, inertia_problem, mat_to_quat, unit_vector
 
@@ -359,8 +360,10 @@ def _assemble(r: _Reader, name: str, links, incoming, order) -> ArmModel:
     if unrated:
         notes.append(f"joints without <limit effort> (unrated motors): {unrated}")
     notes.append(f"gravity {list(GRAVITY)} m/s^2 along the root link's z axis (the ROS convention)")
-    return ArmModel(name=name, bodies=tuple(bodies), motors=motors, gravity=GRAVITY, source=r.file,
-                    notes=tuple(notes))
+    arm = ArmModel(name=name, bodies=tuple(bodies), motors=motors, gravity=GRAVITY, source=r.file,
+                   notes=tuple(notes))
+    check_arm(arm, r.file)  # every number within its bound, as for the other formats
+    return arm
 
 
 def _place(g: Geometry, pos: np.ndarray, rot: np.ndarray) -> Geometry:

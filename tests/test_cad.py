@@ -241,8 +241,10 @@ def _mutate(old: str, new: str) -> str:
 
 
 MALFORMED = [
-    ("negative mass", _mutate("mass = 200", "mass = -200"), "part[2].mass", "must be positive"),
-    ("zero mass", _mutate("mass = 200", "mass = 0"), "part[2].mass", "must be positive"),
+    ("negative mass", _mutate("mass = 200", "mass = -200"), "part[2].mass", "must not be negative"),
+    ("zero mass with an inertia", _mutate("mass = 200", "mass = 0"), "part[2].inertia", "massless part"),
+    ("massless moving body", _mutate("mass = 150\ncom = [200, 5, 0]\ninertia = [1e4, 3e6, 3e6]",
+                                     "mass = 0\ninertia = [0, 0, 0]"), "part[3].mass", "mjMINVAL"),
     ("nan mass", _mutate("mass = 200", "mass = nan"), "part[2].mass", "finite"),
     ("inf com", _mutate("com = [250, 0, 0]", "com = [inf, 0, 0]"), "part[2].com[0]", "finite"),
     ("not positive definite", _mutate("inertia = [1e4, 4e6, 4e6]", "inertia = [-1e4, 4e6, 4e6]"),
@@ -323,3 +325,23 @@ def test_cli_build_bad_file_exit_2_one_line_no_traceback(tmp_path):
 def test_every_subcommand_has_help(cmd):
     res = _cli(cmd, "--help")
     assert res.returncode == 0 and "usage" in res.stdout
+
+
+def test_massless_reference_part_adds_nothing_and_is_a_load_frame(tmp_path):
+    """A part with mass 0 and zero inertia (a reference frame, a part without material) changes no torque."""
+    from eqcheck.analysis.statics import tau_eq_jacobian
+    from eqcheck.analysis.wrench import resolve_load
+
+    extra = ('[[part]]\nname = "marker"\nmass = 0\ncom = [5, 0, 0]\ninertia = [0, 0, 0]\n'
+             '[[weld]]\nparent = "link2"\nchild = "marker"\ntranslation = [300, 0, 0]\n')
+    plain = tmp_path / "plain.toml"
+    plain.write_text(ARM)
+    marked = tmp_path / "marked.toml"
+    marked.write_text(ARM.replace("[[motor]]", extra + "[[motor]]", 1))
+    a, b = read_cad(plain), read_cad(marked)
+    assert a.bodies[2].mass == b.bodies[2].mass and a.bodies[2].com == b.bodies[2].com
+    q = np.radians([30.0, -50.0])
+    np.testing.assert_array_equal(tau_eq_jacobian(a, q), tau_eq_jacobian(b, q))
+    on_marker = resolve_load(b, body_or_part="marker", point=(0, 0, 0), force=(0, -2.0, 0))
+    on_link2 = resolve_load(a, body_or_part="link2", point=(0.3, 0, 0), force=(0, -2.0, 0))
+    np.testing.assert_allclose(tau_eq_jacobian(b, q, [on_marker]), tau_eq_jacobian(a, q, [on_link2]), rtol=1e-14)

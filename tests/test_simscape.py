@@ -540,7 +540,8 @@ def test_cut_joint_of_an_unsupported_type_is_left_out(tmp_path):
     assert report.cut_joints == ("Rocker-1:-:Ground-1",) and len(report.joints) == 3
 
 
-@pytest.mark.parametrize("name", ["units", "prismatic", "inverted", "cut", "quotes_single", "subassembly"])
+@pytest.mark.parametrize("name", ["units", "prismatic", "inverted", "cut", "quotes_single", "subassembly",
+                                  "reference_parts"])
 def test_hand_written_imports_load_in_mujoco(tmp_path, name):
     report, arm = imported(tmp_path, name)
     m = mujoco.MjModel.from_xml_path(str(write_mjcf(arm, tmp_path / f"{name}.xml")))
@@ -750,3 +751,76 @@ def test_property_joint_equation_holds_in_the_written_model(tmp_path_factory, ro
     assert report.export_pose == (float(q),) and report.joints[0].inverted == inverted
     assert_pose(got["Base-1"], RG, "base")
     assert_pose(got["Link-1"], link, "link")
+
+
+# -- reference (massless) parts, six-DoF joints, joints that cannot be represented ---------------------------
+
+def test_massless_reference_parts_and_a_floating_plate(tmp_path):
+    """A massless ground part and marker add nothing (a warning lists them); the plate on a six-DoF joint and the
+    screw on it are left out, a warning naming each with its mass; the rest is the arm, and it holds."""
+    from eqcheck.models.scenario import load_scenario
+    from eqcheck.sim.check import check_scenario
+
+    report, arm = imported(tmp_path, "reference_parts")
+    massless = next(w for w in report.warnings if w.startswith("massless parts"))
+    assert "'Ground-1', 'Marker-1'" in massless
+    floating = next(w for w in report.warnings if "six-DoF" in w)
+    assert "'Plate-1'" in floating and "Plate-1 (0.5 kg)" in floating and "Screw-1 (0.01 kg)" in floating
+    assert "total 0.51 kg" in floating
+    assert arm.total_mass == pytest.approx(2 + 1 + 0.5, rel=1e-15) and report.total_mass == pytest.approx(3.5)
+    names = {p.name for b in arm.bodies for p in b.parts}
+    assert {"Marker-1", "Ground-1"} <= names and not names & {"Plate-1", "Screw-1"}
+    # the massless marker changes nothing: link 1's body is exactly link 1
+    link = next(b for b in arm.bodies if any(p.name == "Link-1" for p in b.parts))
+    assert link.mass == 1.0 and link.com == pytest.approx((0.15, 0, 0))
+    # joint 2 (about link 1's -y: B is turned 90 deg about x) holds link 2 alone: m g times the horizontal lever
+    # 0.12 cos(q2) of its centre of mass (its 5 mm offset lies along the axis)
+    results = check_scenario(load_scenario(report.scenario))
+    for r in results:
+        assert r.passed and r.mujoco_difference < 1e-9
+    q2 = report.export_pose[1]
+    lever = 0.12 * math.cos(q2)
+    assert abs(results[0].tau_eq[1]) == pytest.approx(0.5 * 9.80665 * abs(lever), rel=1e-9)
+
+
+def test_six_dof_joint_entry_leaves_its_free_side_out(tmp_path):
+    text = (DATA / "reference_parts_DataFile.m").read_text(encoding="utf-8")
+    text = text.replace("'SixDofRigidTransform[Plate-1]'", "'B[Link2-1:-:Plate-1]'")
+    text = text.replace("\n\n%============= Solid", "\nsmiData.RigidTransform(13).translation = [0 0 0];  % mm\n"
+                        "smiData.RigidTransform(13).angle = 0;  % rad\nsmiData.RigidTransform(13).axis = [0 0 0];\n"
+                        "smiData.RigidTransform(13).ID = 'F[Link2-1:-:Plate-1]';\n\n%============= Solid", 1)
+    text += ("\nsmiData.SixDofJoint(1).Px.Pos = 0;  % mm\nsmiData.SixDofJoint(1).ID = '[Link2-1:-:Plate-1]';\n")
+    p = tmp_path / "six_DataFile.m"
+    p.write_text(text, encoding="utf-8")
+    report = write_import(p, out_toml=tmp_path / "six.toml")
+    floating = next(w for w in report.warnings if "six-DoF" in w)
+    assert "SixDofJoint(1) [Link2-1:-:Plate-1]" in floating and "total 0.51 kg" in floating
+    assert len(report.joints) == 2 and report.total_mass == pytest.approx(3.5)
+
+
+@pytest.mark.parametrize("array, fields", [
+    ("CylindricalJoint", "smiData.CylindricalJoint(1).Rz.Pos = -45;  % deg\nsmiData.CylindricalJoint(1).Pz.Pos = 0;"
+                         "  % mm\n"),
+    ("PlanarJoint", "smiData.PlanarJoint(1).Rz.Pos = -45;  % deg\n"),
+    ("UniversalJoint", "smiData.UniversalJoint(1).Rx.Pos = 0;  % deg\n"),
+])
+def test_other_joint_types_name_the_joint(tmp_path, array, fields):
+    text = (DATA / "reference_parts_DataFile.m").read_text(encoding="utf-8")
+    text = text.replace("smiData.RevoluteJoint(2).Rz.Pos = -45;  % deg\nsmiData.RevoluteJoint(2).ID",
+                        fields + f"smiData.{array}(1).ID")
+    p = tmp_path / "other_DataFile.m"
+    p.write_text(text, encoding="utf-8")
+    with pytest.raises(InputError) as e:
+        write_import(p, out_toml=tmp_path / "other.toml")
+    assert f"{array}(1) '[Link-1:-:Link2-1]'" in str(e.value) and "unsupported joint type" in str(e.value)
+    assert not (tmp_path / "other.toml").exists()
+
+
+def test_zero_mass_with_an_inertia_is_not_a_reference_part(tmp_path):
+    text = (DATA / "reference_parts_DataFile.m").read_text(encoding="utf-8")
+    text = text.replace("smiData.Solid(4).MoI = [0 0 0];", "smiData.Solid(4).MoI = [1 1 1];")
+    p = tmp_path / "bad_DataFile.m"
+    p.write_text(text, encoding="utf-8")
+    with pytest.raises(InputError, match=r"Solid\(4\) 'Marker\*:\*Default': mass must be positive \(or mass, CoM, "
+                                         r"MoI and PoI all 0"):
+        write_import(p, out_toml=tmp_path / "bad.toml")
