@@ -187,3 +187,51 @@ def test_sweep_defaults_to_the_model_units_and_lists_exactly_the_accepted_units(
         main(["sweep", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert f"{{{','.join(sorted(units.LENGTH))}}}" in text and f"{{{','.join(sorted(units.ANGLE))}}}" in text
+
+
+# -- progress on a terminal only ----------------------------------------------------------------------------------
+
+def run_with_stderr_on_a_terminal(argv, cwd):
+    """Run eqcheck with stderr on a pseudo-terminal (stdout a pipe); return (exit status, stdout, terminal text)."""
+    import os
+    import pty
+
+    master, slave = pty.openpty()
+    import fcntl
+    import struct
+    import termios
+
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # a terminal 100 columns wide
+    try:
+        p = subprocess.Popen(EQCHECK + [str(a) for a in argv], stdout=subprocess.PIPE, stderr=slave, cwd=cwd)
+        os.close(slave)
+        seen = b""
+        while True:
+            try:
+                chunk = os.read(master, 4096)
+            except OSError:  # the child closed the terminal
+                break
+            if not chunk:
+                break
+            seen += chunk
+        out = p.stdout.read().decode()
+        return p.wait(timeout=120), out, seen.decode(errors="replace")
+    finally:
+        os.close(master)
+
+
+def test_progress_on_a_terminal_and_never_in_a_pipe(rr, tmp_path):
+    sc = tmp_path / "sc.toml"
+    sc.write_text('model = "rr.toml"\n[check]\nduration = 0.2\n[[case]]\nname = "a"\nq = [0.3, 0.2]\n'
+                  '[[case]]\nname = "b"\nq = [1.2, -0.4]\n')
+    report = ["report", sc, "-o", tmp_path / "rep", "--no-render"]
+    code, out, tty = run_with_stderr_on_a_terminal(report, tmp_path)
+    assert code == 0 and "wrote" in out and "\r" not in out  # stdout stays clean
+    assert "report" in tty and "drift plot" in tty and "%" in tty, tty
+    res = subprocess.run(EQCHECK + [str(a) for a in report], capture_output=True, text=True, cwd=tmp_path)
+    assert res.returncode == 0 and res.stderr == ""  # a pipe: nothing
+    sweep = ["sweep", rr, "--grid", "j1=0:90:30", "--verify", "1", "--duration", "0.2", "-o", tmp_path / "sw"]
+    code, out, tty = run_with_stderr_on_a_terminal(sweep, tmp_path)
+    assert "sweep: writing" in tty and "sweep.png" in tty and "verifying the 1 worst poses in MuJoCo" in tty, tty
+    res = subprocess.run(EQCHECK + [str(a) for a in sweep], capture_output=True, text=True, cwd=tmp_path)
+    assert res.stderr == ""

@@ -98,23 +98,6 @@ def _scenarios_of(args, overrides=None) -> list:
                           gravity=not args.no_gravity, **(overrides or {}))]
 
 
-def _progress(total: int, desc: str):
-    """A tqdm progress bar on a terminal when there are many cases; nothing otherwise."""
-    if total < 20 or not sys.stderr.isatty():
-        return None
-    from tqdm import tqdm
-
-    bar = tqdm(total=total, desc=desc, unit="case", file=sys.stderr, leave=False)
-
-    def update(done, n):
-        bar.n = done
-        bar.refresh()
-        if done >= n:
-            bar.close()
-
-    return update
-
-
 def _header(scenarios) -> dict:
     """The top of a `--json` document: the version and what was checked (scenario file(s), or the model of a pose)."""
     from eqcheck import __version__
@@ -141,6 +124,7 @@ def run_summary(cases: list[dict]) -> dict:
 
 
 def cmd_run(args) -> int:
+    from eqcheck.cli.progress import Steps
     from eqcheck.sim.check import check_scenario
     from eqcheck.report.tables import case_table
 
@@ -154,8 +138,9 @@ def cmd_run(args) -> int:
     failed = False
     tables = []
     for sc in scenarios:
-        results = check_scenario(sc, progress=_progress(len(sc.cases), sc.path.name),
-                                 log_every=None if args.no_log else args.log_every)
+        with Steps(len(sc.cases), sc.path.name, unit="case", min_total=20) as steps:  # on a terminal only
+            results = check_scenario(sc, progress=steps.part(len(sc.cases)),
+                                     log_every=None if args.no_log else args.log_every)
         if not args.no_log:
             from eqcheck.sim.mcap_log import write_log
 

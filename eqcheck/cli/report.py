@@ -69,6 +69,8 @@ def versions() -> str:
 def cmd_report(args) -> int:
     from eqcheck.sim.check import check_scenario
     from eqcheck.cli.main import EXIT_FAIL, EXIT_OK, UsageError, _load, _scenarios
+    from eqcheck.cli.progress import Steps
+    from eqcheck.report.format import display_path
     from eqcheck.report.write import entries_for, write_report
 
     if "/" in args.name or not args.name:
@@ -82,7 +84,12 @@ def cmd_report(args) -> int:
     overrides = {"duration": args.duration, "timestep": args.timestep, "tolerance": args.tolerance}
     paths = _scenarios(args.scenario)
     scenarios = _load(args.scenario, overrides)
-    results = [check_scenario(sc) for sc in scenarios]
+    ncases = sum(len(sc.cases) for sc in scenarios)
+    steps = Steps(ncases * (1 + (not args.no_plots)) + (not args.no_render), "report", min_total=2)
+    results = []
+    for sc in scenarios:  # the check counts its preparation; then the plots, then the pictures
+        results.append(check_scenario(sc, progress=steps.part(len(sc.cases))))
+        steps.step(f"checked {display_path(sc.path)}", 0)
     entries = entries_for(scenarios, results, use_notes=not args.no_notes)
     extra = []
     for opt in ("duration", "timestep", "tolerance"):
@@ -92,9 +99,10 @@ def cmd_report(args) -> int:
         extra.append("--no-notes")
     command = command_line(paths, args.output, args.name, extra)
     backends = () if args.no_render else tuple(b.strip() for b in args.gl.split(",") if b.strip())
-    out = write_report(entries, args.output, name=args.name, render=not args.no_render, plots=not args.no_plots,
-                       backends=backends, width=width, height=height, command=command, json_path=args.json,
-                       versions=versions())
+    with steps:
+        out = write_report(entries, args.output, name=args.name, render=not args.no_render,
+                           plots=not args.no_plots, backends=backends, width=width, height=height, command=command,
+                           json_path=args.json, versions=versions(), progress=steps.step)
     n = sum(len(e.results) for e in entries)
     print(f"wrote {out.markdown} ({n} cases, {len(out.images)} images; pictures: {out.render_message})")
     if args.json:

@@ -156,26 +156,6 @@ def parse_payload(text: str, arm, *, length_unit: str):
     return pl.body, _si_point(pl.point, L), pl.masses
 
 
-def _progress(total: int):
-    """(update(done, n), stage(text), bar): a progress bar on a terminal over the poses, then the output stages
-    (its text says which); no-ops otherwise."""
-    if not sys.stderr.isatty() or total < 1:
-        return None, (lambda text: None), None
-    from tqdm import tqdm
-
-    bar = tqdm(total=total, desc="sweep", unit="pose", unit_scale=True, file=sys.stderr, leave=False)
-
-    def update(done, n):
-        bar.n = done
-        bar.refresh()
-
-    def stage(text: str):
-        bar.set_description_str(f"sweep: {text}")
-        bar.refresh()
-
-    return update, stage, bar
-
-
 def _client(address: str | None):
     if not address:
         return None
@@ -193,6 +173,7 @@ def cmd_sweep(args) -> int:
     from eqcheck.analysis.sweep import Payload, make_spec, sweep
     from eqcheck.analysis.wrench import resolve_load
     from eqcheck.models.mjcf import load_arm
+    from eqcheck.cli.progress import Steps
     from eqcheck.models.scenario import model_units, reach_warning
     from eqcheck.report.plots import plot_map, sweep_size
     from eqcheck.sim.sweep import save_npz, verify
@@ -252,30 +233,28 @@ def cmd_sweep(args) -> int:
 
     out_dir = check_output_dir(args.output)  # checked now, created only once there is something to write
     client = _client(args.scheduler)
-    update, stage, bar = _progress(spec.npose)
     try:
-        try:
+        with Steps(spec.npose, "sweep", unit="pose", unit_scale=True) as steps:  # on a terminal only
             res = sweep(arm, spec, chunk=args.chunk, method=args.method, client=client,
-                        threads=args.threads or os.cpu_count() or 1, progress=update, keep_poses=args.save_poses,
-                        ncandidate=max(64, args.verify))
-        finally:
-            if client is not None:
-                client.close()
-        stage("writing sweep.npz")
+                        threads=args.threads or os.cpu_count() or 1, progress=steps.part(spec.npose),
+                        keep_poses=args.save_poses, ncandidate=max(64, args.verify))
+    finally:
+        if client is not None:
+            client.close()
+    with Steps(2 + bool(args.verify), "sweep: writing", min_total=1) as steps:  # on a terminal only
+        steps.step("writing sweep.npz", 0)
         make_output_dir(out_dir)
         npz = save_npz(res, out_dir / "sweep.npz", save_poses=args.save_poses)
-        stage("drawing sweep.png")
+        steps.step("drawing sweep.png")
         angle_shown, length_shown = shown_units(args)
         png = plot_map(res, out_dir / "sweep.png", angle_unit=angle_shown, length_unit=length_shown,
                        title=f"{arm.name}: {spec.mode} sweep, {sweep_size(spec.npose, len(spec.payload_masses))}")
         checks = []
         if args.verify:
-            stage(f"verifying the {args.verify} worst poses in MuJoCo")
+            steps.step(f"verifying the {args.verify} worst poses in MuJoCo")
             checks = verify(res, arm, model, args.verify, duration=args.duration, timestep=args.timestep,
                             tolerance=args.tolerance)
-    finally:
-        if bar is not None:
-            bar.close()
+        steps.step("done")
     worst = res.worst()
     over = [w["joint"] for w in worst if w["headroom"] is not None and w["headroom"] < 0]
     passed = all(c.held for c in checks) and not over

@@ -81,7 +81,7 @@ class ReportOutput:
 
 def write_report(entries: list[Entry], out_dir, *, name: str = "report.md", render: bool = True, plots: bool = True,
                  backends=None, width: int = 480, height: int = 360, command: str = "", json_path=None,
-                 title: str | None = None, versions: str = "") -> ReportOutput:
+                 title: str | None = None, versions: str = "", progress=None) -> ReportOutput:
     """Write the Markdown report and its images into ``out_dir`` (images in ``out_dir/img``).
 
     ``render``: pictures of the poses through MuJoCo's offscreen renderer (`eqcheck.report.render`); when no
@@ -89,7 +89,12 @@ def write_report(entries: list[Entry], out_dir, *, name: str = "report.md", rend
     plots (matplotlib). ``backends``: MUJOCO_GL values to try (default EGL, then OSMesa).
     The files appear only when all are written (the Markdown after its images); on any failure
     ``out_dir`` keeps what it had, and an OS error is an `eqcheck.models.errors.OutputError`.
+    ``progress(what)``, when given, is called after each drift plot and once after the pictures.
     """
+    def done(what: str) -> None:
+        if progress is not None:
+            progress(what)
+
     from eqcheck.models.outfile import atomic_output, check_output_dir, check_output_file, staged_tree
     from eqcheck.report import render as rmod
 
@@ -111,12 +116,14 @@ def write_report(entries: list[Entry], out_dir, *, name: str = "report.md", rend
                     p = drift_plot(r, stage / IMG_DIR / f"{key}-drift.png", width=width, height=height)
                     figures.drift[key] = f"{IMG_DIR}/{p.name}"
                     staged.append(p)
+                    done(f"drift plot {r.case.name}")
         jobs, rel = pose_jobs(entries, stage)
         if render:
             outcome = rmod.render_poses(jobs, width=width, height=height,
                                         backends=rmod.BACKENDS if backends is None else tuple(backends))
         else:
             outcome = rmod.RenderOutcome()
+        done("pictures")
         for job in jobs:
             key = next(k for k, v in rel.items() if stage / v == Path(job.out))
             why = outcome.reason(job.out)
