@@ -26,6 +26,7 @@ handling only, never formats.
 
 from __future__ import annotations
 
+import contextlib
 import errno as _errno
 import os
 import secrets
@@ -111,18 +112,42 @@ def make_output_dir(path) -> Path:
     return p
 
 
+@contextlib.contextmanager
+def _signals_deferred():
+    """SIGINT and SIGTERM held back during a cleanup (a second Ctrl-C must not cut it short); they are
+    delivered when it ends. Only in the main thread of a system that can block signals."""
+    import signal
+    import threading
+
+    held = {signal.SIGINT, getattr(signal, "SIGTERM", signal.SIGINT)}
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    except (OSError, ValueError):
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def _discard(file, tmp) -> None:
-    """Close and remove a temporary file; never raises (the error being handled must stay the one seen)."""
-    if file is not None:
-        try:
-            file.close()  # may raise again (a full disk flushing its buffer); the descriptor is closed anyway
-        except Exception:
-            pass
-    if tmp is not None:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
+    """Close and remove a temporary file; never raises (the error being handled must stay the one seen),
+    and a signal arriving meanwhile waits until the file is gone."""
+    with _signals_deferred():
+        if file is not None:
+            try:
+                file.close()  # may raise again (a full disk flushing its buffer); the descriptor is closed anyway
+            except Exception:
+                pass
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
 
 
 def _fsync_dir(d: Path) -> None:
@@ -334,6 +359,7 @@ class staged_tree:
                 raise OutputError(self.out_dir, f"cannot write: {reason(ev)}", ev.errno) from None
             return False
         finally:
-            shutil.rmtree(self.stage, ignore_errors=True)
-            if not ok:
-                self._remove_created()  # rmdir: only what this call made and is still empty
+            with _signals_deferred():
+                shutil.rmtree(self.stage, ignore_errors=True)
+                if not ok:
+                    self._remove_created()  # rmdir: only what this call made and is still empty

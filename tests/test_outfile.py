@@ -275,3 +275,23 @@ def test_staged_tree_failure_removes_the_directories_it_made(tmp_path):
             (stage / "x").write_text("x")
             raise RuntimeError("fail")
     assert _leftovers(tmp_path) == []
+
+
+@pytest.mark.skipif(not hasattr(__import__("signal"), "pthread_sigmask"), reason="signals cannot be held here")
+def test_a_second_ctrl_c_during_the_cleanup_does_not_cut_it_short(tmp_path, monkeypatch):
+    import signal
+
+    real_unlink = os.unlink
+
+    def interrupted_unlink(path):
+        os.kill(os.getpid(), signal.SIGINT)  # the user presses Ctrl-C again, just as the cleanup runs
+        for _ in range(1000):  # bytecodes, where Python would raise KeyboardInterrupt if the signal got through
+            pass
+        real_unlink(path)
+
+    monkeypatch.setattr(outfile.os, "unlink", interrupted_unlink)
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_output(tmp_path / "x.bin") as f:
+            f.write(b"data")
+            raise RuntimeError("the first failure")
+    assert _leftovers(tmp_path) == [], "the cleanup finished; the signal came after it"
