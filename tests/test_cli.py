@@ -235,3 +235,13 @@ def test_progress_on_a_terminal_and_never_in_a_pipe(rr, tmp_path):
     assert "sweep: writing" in tty and "sweep.png" in tty and "verifying the 1 worst poses in MuJoCo" in tty, tty
     res = subprocess.run(EQCHECK + [str(a) for a in sweep], capture_output=True, text=True, cwd=tmp_path)
     assert res.stderr == ""
+
+
+def test_run_summary_counts_each_verdict():
+    from eqcheck.cli.main import run_summary
+
+    # with the per-case verdict field ("pass" | "fail" | "undecided") it is what counts; without it, "passed"
+    cases = [{"passed": True, "verdict": "pass"}, {"passed": False, "verdict": "undecided"},
+             {"passed": False, "verdict": "fail"}, {"passed": True}, {"passed": False}]
+    assert run_summary(cases) == {"cases": 5, "passed": 2, "failed": 2, "undecided": 1}
+    assert run_summary([]) == {"cases": 0, "passed": 0, "failed": 0, "undecided": 0}

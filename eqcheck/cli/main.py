@@ -67,7 +67,7 @@ def _load(paths, overrides=None):
     for p in _scenarios(paths):
         if is_model_file(p):
             raise InputError(str(p), "", "is a model file, not a scenario: give a scenario file, or a pose with "
-                                         f"--q Q1,Q2,... (e.g. eqcheck run {p} --q 0,0)")
+                                         "--q Q1,Q2,... (one value per joint, model order)")
         out.append(load_scenario(p, overrides=overrides))
     return out
 
