@@ -58,6 +58,7 @@ __all__ = [
     "sweep",
     "capacities",
     "DEFAULT_CHUNK",
+    "check_remote_chunk",
     "MAX_POSES",
     "MAX_SWEEP_BYTES",
     "sweep_bytes",
@@ -956,6 +957,52 @@ class SweepResult:
         return s.worst_cases(k, self.capacity)
 
 
+SPOT_POSES = 4  # random poses of every chunk from a Dask worker recomputed here (besides each joint's worst)
+SPOT_RTOL = 1e-9  # the recomputed torques must agree to this, relative to the chunk's largest |tau|
+
+
+def check_remote_chunk(arm: ArmModel, q: np.ndarray, result, args: tuple, *, where: str = "") -> np.ndarray:
+    """A chunk's torques as a Dask worker returned them (``tau_chunk(arm, q, *args)`` claimed), checked.
+
+    The type (a numpy array, float64), the shape (m x npayload x nq), every value finite, and
+    an independent spot check: for each joint the pose of the chunk's largest |tau| (so a
+    torque made to look worse is always caught), and `SPOT_POSES` poses drawn by an
+    unpredictable generator, recomputed in this process and compared to `SPOT_RTOL`.
+    A poisoned chunk is refused with `InputError` (``--scheduler``). This cannot prove every
+    pose of a chunk (a torque made to look better at a pose not drawn passes): a scheduler must
+    be trusted; Dask unpickles what it receives, which can run code before any check.
+    """
+    import secrets
+
+    m, nq = q.shape
+    npay = len(args[1].masses) if args[1] is not None else 1
+
+    def bad(message: str) -> InputError:
+        return InputError("", "--scheduler", f"the chunk of poses {where} came back {message}: refused (a "
+                                             "scheduler runs code and returns data that must be trusted)")
+
+    if type(result) is not np.ndarray:
+        raise bad(f"as a {type(result).__name__}, not a numpy array")
+    if result.dtype != np.float64 or result.shape != (m, npay, nq):
+        raise bad(f"as {result.dtype} {result.shape}, not float64 {(m, npay, nq)}")
+    if not np.all(np.isfinite(result)):
+        raise bad("with non-finite torques")
+    if m == 0:
+        return result
+    a = np.abs(result).reshape(m, -1, nq).max(axis=1)  # (m x nq)
+    picks = set(int(i) for i in np.argmax(a, axis=0))
+    rng = np.random.default_rng(secrets.randbits(64))
+    picks.update(int(i) for i in rng.choice(m, size=min(SPOT_POSES, m), replace=False))
+    picks = np.array(sorted(picks))
+    ref = tau_chunk(arm, q[picks], *args)
+    scale = max(float(np.max(np.abs(ref))), float(np.max(a)), 1e-300)
+    err = float(np.max(np.abs(result[picks] - ref)))
+    if not err <= SPOT_RTOL * scale:
+        raise bad(f"with torques that differ from this machine's at spot-checked poses by {err:.3g} (scale "
+                  f"{scale:.3g})")
+    return result
+
+
 def _chunks(n: int, chunk: int):
     for s in range(0, n, chunk):
         yield s, min(s + chunk, n)
@@ -967,7 +1014,8 @@ def sweep(arm: ArmModel, spec: SweepSpec, *, chunk: int = DEFAULT_CHUNK, method:
     """Run a sweep: every chunk of poses through `tau_chunk`, locally or on Dask.
 
     ``client``: a ``distributed.Client`` (tasks: one per chunk; the arm is scattered
-    once); None runs in this process, on ``threads`` threads (numpy releases the GIL
+    once; the scheduler must be trusted, and every chunk that comes back is checked by
+    `check_remote_chunk`); None runs in this process, on ``threads`` threads (numpy releases the GIL
     in its loops). ``progress(done_poses, total_poses)`` is called as chunks finish.
     The result does not depend on where it ran: the same chunks, the same function.
 
@@ -1009,7 +1057,13 @@ def sweep(arm: ArmModel, spec: SweepSpec, *, chunk: int = DEFAULT_CHUNK, method:
             futures[fut] = (s0, s1, qc if keep_poses else None)
         for fut in as_completed(list(futures)):
             s0, s1, qc = futures.pop(fut)
-            take(s0, s1, qc, fut.result())
+            qc = poses(spec, s0, s1) if qc is None else qc  # the spot check needs them
+            try:
+                got = fut.result()
+            except Exception as e:  # the task failed on the cluster (its exception, as the worker sent it)
+                raise InputError("", "--scheduler", f"the chunk of poses {s0}..{s1 - 1} failed on the cluster: "
+                                                    f"{type(e).__name__}: {' '.join(str(e).split())[:300]}") from None
+            take(s0, s1, qc, check_remote_chunk(arm, qc, got, args, where=f"{s0}..{s1 - 1}"))
             done += s1 - s0
             if progress:
                 progress(done, n)

@@ -63,6 +63,13 @@ output: DIR/sweep.npz (named SI arrays: capacity, payload_mass, joint_names, gri
   each pose, headroom red below 0; a joint whose torque is the same in every pose shows that value),
   a table (q in the units of the map's axes: --angle-unit, rad shown as deg; --length-unit) or
   (--json) one JSON object in SI.
+cluster: --scheduler tls://HOST:PORT --tls-ca-file CA.pem --tls-cert CLIENT.pem --tls-key CLIENT.key
+  runs the chunks on Dask. The scheduler and its workers must be TRUSTED: Dask unpickles what they
+  send (which can run code in this process) and they compute the torques. Every chunk that comes
+  back is checked (a float64 array of the right shape, finite, each joint's worst pose and a few
+  random ones recomputed here) and a chunk that fails is refused (exit 2); that catches a torque
+  made to look worse, not every altered pose. tcp:// is neither authenticated nor encrypted: use it
+  on loopback or a trusted network only (a warning says so for any other host).
 exit status: 0 every verified pose holds and no rated joint is beyond its capacity; 1 otherwise;
   2 bad input (one line on stderr).
 """
@@ -156,7 +163,57 @@ def parse_payload(text: str, arm, *, length_unit: str):
     return pl.body, _si_point(pl.point, L), pl.masses
 
 
-def _client(address: str | None):
+SCHEMES = ("tcp", "tls")
+
+
+def scheduler_warning(address: str) -> str | None:
+    """Why a scheduler address is risky, or None: plain tcp:// to a host that is not this machine's loopback."""
+    import ipaddress
+    from urllib.parse import urlsplit
+
+    scheme = address.split("://", 1)[0] if "://" in address else "tcp"
+    if scheme != "tcp":
+        return None
+    host = urlsplit(address if "://" in address else f"tcp://{address}").hostname or ""
+    try:
+        loopback = ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        loopback = host == "localhost"
+    if loopback:
+        return None
+    return (f"--scheduler {address}: tcp:// to another host is neither authenticated nor encrypted, and Dask "
+            "unpickles what it receives: whoever can reach that scheduler can run code in this process and alter "
+            "the torques (each chunk is spot-checked, not proven); use tls:// with --tls-ca-file, --tls-cert and "
+            "--tls-key, or a scheduler on this machine")
+
+
+def scheduler_security(address: str, *, ca: str | None, cert: str | None, key: str | None):
+    """The ``distributed.security.Security`` of a tls:// address (CA, client certificate and key), or None."""
+    from eqcheck.models.errors import not_a_file
+
+    scheme = address.split("://", 1)[0] if "://" in address else "tcp"
+    if scheme not in SCHEMES:
+        raise _fail("--scheduler", f"unsupported scheme {scheme!r} in {address!r}: use tls://HOST:PORT (or tcp:// "
+                                   "on a trusted network)")
+    given = {"--tls-ca-file": ca, "--tls-cert": cert, "--tls-key": key}
+    if scheme == "tcp":
+        extra = [k for k, v in given.items() if v]
+        if extra:
+            raise _fail(extra[0], f"needs a tls:// scheduler address, got {address!r}")
+        return None
+    missing = [k for k, v in given.items() if not v]
+    if missing:
+        raise _fail(missing[0], f"a tls:// scheduler needs {', '.join(given)} (missing {', '.join(missing)})")
+    for option, path in given.items():
+        problem = not_a_file(path, field=option, what="file")
+        if problem is not None:
+            raise problem
+    from distributed.security import Security
+
+    return Security(tls_ca_file=ca, tls_client_cert=cert, tls_client_key=key, require_encryption=True)
+
+
+def _client(address: str | None, security=None):
     if not address:
         return None
     try:
@@ -164,7 +221,7 @@ def _client(address: str | None):
     except ImportError:
         raise _fail("--scheduler", "needs dask[distributed]: pip install 'eqcheck[cluster]'") from None
     try:
-        return Client(address, timeout="10s")
+        return Client(address, timeout="10s", security=security)
     except (OSError, TimeoutError, ValueError) as e:
         raise _fail("--scheduler", f"cannot reach the Dask scheduler {address!r}: {' '.join(str(e).split())}") from None
 
@@ -232,7 +289,19 @@ def cmd_sweep(args) -> int:
     from eqcheck.models.outfile import check_output_dir, make_output_dir
 
     out_dir = check_output_dir(args.output)  # checked now, created only once there is something to write
-    client = _client(args.scheduler)
+    security = None
+    if args.scheduler:
+        try:
+            security = scheduler_security(args.scheduler, ca=args.tls_ca_file, cert=args.tls_cert, key=args.tls_key)
+        except ImportError:
+            raise _fail("--scheduler", "needs dask[distributed]: pip install 'eqcheck[cluster]'") from None
+        risk = scheduler_warning(args.scheduler)
+        if risk:
+            print(f"eqcheck sweep: warning: {risk}", file=sys.stderr)
+    elif args.tls_ca_file or args.tls_cert or args.tls_key:
+        raise _fail("--tls-ca-file" if args.tls_ca_file else "--tls-cert" if args.tls_cert else "--tls-key",
+                    "needs --scheduler tls://HOST:PORT")
+    client = _client(args.scheduler, security)
     try:
         with Steps(spec.npose, "sweep", unit="pose", unit_scale=True) as steps:  # on a terminal only
             res = sweep(arm, spec, chunk=args.chunk, method=args.method, client=client,
@@ -355,8 +424,15 @@ def register(subparsers) -> None:
                    help="analytic engine: the sweep kernel (default) or analysis.statics' methods")
     p.add_argument("--chunk", type=int, default=100_000, metavar="N", help="poses per chunk / Dask task (default 1e5)")
     p.add_argument("--threads", type=int, metavar="N", help="local threads for the chunks (default: all cores)")
-    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
-                   help="run the chunks on this Dask scheduler (default: locally, in-process)")
+    p.add_argument("--scheduler", metavar="tls://HOST:PORT",
+                   help="run the chunks on this Dask scheduler (default: locally, in-process). The scheduler and "
+                        "its workers must be TRUSTED: they run code in this process (Dask unpickles their "
+                        "results) and compute the torques; every chunk is checked (type, shape, finite, a spot "
+                        "check recomputed here), not proven. tls:// with the --tls-* options; tcp:// only on "
+                        "loopback or a trusted network (a warning otherwise)")
+    p.add_argument("--tls-ca-file", metavar="FILE", help="tls:// scheduler: the CA certificate (PEM) to trust")
+    p.add_argument("--tls-cert", metavar="FILE", help="tls:// scheduler: this client's certificate (PEM)")
+    p.add_argument("--tls-key", metavar="FILE", help="tls:// scheduler: this client's private key (PEM)")
     p.add_argument("--save-poses", action="store_true",
                    help="also write every pose and torque to sweep.npz (q, tau, headroom, utilisation as float32; "
                         "2e6 poses of 7 joints: ~220 MB). Default: what the sweep reports (worst cases, "
