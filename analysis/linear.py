@@ -1,24 +1,51 @@
-"""The linearised drift of an arm near a holding pose: pure numpy, no MuJoCo.
+"""The linearised drift of an arm near a holding pose, as the simulator steps it: pure numpy, no MuJoCo.
 
 Near a holding pose q0 the arm obeys, to first order,
 
     M ddq + K dq = dtau,      K = d tau_eq / dq at q0,
 
 where dtau is the error of the applied torque and M the joint-space inertia.
-From rest, dq(t) = G(t) dtau with
+The simulator does not solve this in continuous time: it steps it with its
+integrator. With the state s = [dq; dqdot] one step is exactly linear,
 
-    G(t) = sum_k v_k w_k^T g(mu_k, t),   g(mu, t) = (1 - cos(sqrt(mu) t)) / mu,
+    s(k+1) = Phi s(k) + Gamma dtau,        dq(k h) = G[k] dtau,
 
-(mu_k, v_k) the eigenpairs of M^-1 K and w_k the rows of V^-1 M^-1; g is t^2/2
-for mu = 0, grows like cosh(lambda t)/lambda^2 for mu = -lambda^2 < 0 (an
-unstable pose) and stays bounded for mu > 0 (a stable one).
+and `step_matrices` gives Phi and Gamma for each of MuJoCo's integrators as the
+check runs them (damping, springs and friction switched off, motors without
+velocity terms, from rest):
+
+* ``EULER`` is semi-implicit: v' = v + h qacc(q), q' = q + h v';
+* ``IMPLICIT`` and ``IMPLICITFAST`` differ from it only through the velocity
+  derivative of the forces, d(qfrc)/d(qdot). Without damping it is the Coriolis
+  term, which is quadratic in qdot and so vanishes at rest to first order: to the
+  order of this model they step exactly as ``EULER``;
+* ``RK4`` is the classical fourth-order Runge-Kutta on [q; qdot] with the control constant.
+
+`discrete_responses` gives G on every step (what the verdict judges: the drift is
+checked at every step). Semi-implicit Euler grows more slowly than exp(lambda t)
+at large steps, and becomes unstable for a stable mode with h w > 2 (RK4: h w >
+2.83): `Fidelity` says when the integrator does not represent the linearised
+dynamics. `continuous_response` is the continuous-time reference
+(``G(t) = sum_k v_k w_k^T (1 - cos(sqrt(mu_k) t)) / mu_k``) to which the discrete
+one converges as h -> 0.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+
+__all__ = [
+    "INTEGRATORS", "Stability", "Fidelity", "Response", "classify", "integrator_key", "step_matrices",
+    "discrete_G", "discrete_response", "linear_response", "linear_responses", "mode_growth", "mode_phase",
+    "fidelity",
+    "continuous_response",
+]
+
+INTEGRATORS = ("EULER", "IMPLICIT", "IMPLICITFAST", "RK4")
+SPURIOUS_GAIN = 2.0  # a mode the integrator amplifies by more than this over the run beyond the physics
 
 
 @dataclass(frozen=True)
@@ -40,70 +67,204 @@ class Stability:
 
 
 @dataclass(frozen=True)
+class Fidelity:
+    """Whether the integrator at this timestep represents the linearised dynamics of a case.
+
+    ``gain``: the largest factor by which the integrator amplifies a mode over the
+    run beyond what the continuous dynamics do (1 when it never grows faster);
+    ``represented``: gain <= `SPURIOUS_GAIN`; ``frequency``: sqrt|mu| (1/s) of that
+    mode; ``max_timestep``: the largest timestep (s) at which it would be
+    represented (None when it is); ``text``: one line for a reason.
+    """
+
+    represented: bool
+    gain: float
+    frequency: float
+    max_timestep: float | None
+    text: str
+
+
+@dataclass(frozen=True)
 class Response:
-    """The linear drift response G(t) on the time grid: (nt x nq x nq)."""
+    """The drift response on the time grid, as the integrator steps it: ``G`` (nt x nq x nq).
+
+    ``time`` (nt,) s = k h; ``dq(time[k]) = G[k] dtau`` from rest; ``stability`` of
+    the continuous dynamics; ``fidelity`` of the integrator at this timestep.
+    """
 
     time: np.ndarray
     G: np.ndarray
     stability: Stability
+    integrator: str = "EULER"
+    fidelity: Fidelity | None = None
+    phase: float = 0.0  # rad: the largest phase advance per step of a stepped mode (`mode_phase`)
 
 
-def _g(mu: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """(1 - cos(sqrt(mu) t)) / mu, exact t^2/2 at mu = 0. Shapes: mu (... x k), t (nt,) -> (... x nt x k).
+def integrator_key(name: str) -> str:
+    """'EULER' | 'IMPLICIT' | 'IMPLICITFAST' | 'RK4' from any spelling ('Euler', 'mjINT_RK4', 'implicitfast')."""
+    key = str(name).upper().removeprefix("MJINT_")
+    if key not in INTEGRATORS:
+        raise ValueError(f"integrator: expected one of {INTEGRATORS}, got {name!r}")
+    return key
 
-    Real mu use real arithmetic (cos for mu > 0, cosh for mu < 0); complex mu the complex cosine.
+
+def step_matrices(Ms, Ks, h: float, integrator: str = "EULER"):
+    """One step of the integrator on M ddq + K dq = dtau: s' = Phi s + Gamma dtau, s = [dq; dqdot].
+
+    Ms, Ks: (n x nq x nq), real or complex (a scalar mode is M = 1, K = mu).
+    Returns Phi (n x 2nq x 2nq), Gamma (n x 2nq x nq).
     """
-    mu = np.asarray(mu)
-    t2 = (t**2)[:, None]
-    x = mu[..., None, :] * t2
-    small = np.abs(x) < 1e-3
-    safe = np.where(small, 1.0, x)
-    with np.errstate(all="ignore"):
-        if np.iscomplexobj(x):
-            big = 2 * (1 - np.cos(np.sqrt(safe))) / safe
-        else:
-            r = np.sqrt(np.abs(safe))
-            big = np.where(safe > 0, 2 * (1 - np.cos(r)), 2 * (np.cosh(r) - 1)) / np.abs(safe)
-    xs = np.where(small, x, 0.0)  # the series only where it is used: x * x of a large x would overflow
-    f = np.where(small, 1 - xs / 12 + xs * xs / 360, big)
-    return 0.5 * t2 * f
+    Ms = np.asarray(Ms)
+    Ks = np.asarray(Ks)
+    n, nq = Ms.shape[0], Ms.shape[-1]
+    dtype = np.result_type(Ms, Ks, float)
+    Minv = np.linalg.inv(Ms).astype(dtype)
+    A = Minv @ Ks  # (n x nq x nq)
+    eye = np.broadcast_to(np.eye(nq, dtype=dtype), (n, nq, nq))
+    zero = np.zeros((n, nq, nq), dtype)
+    if integrator_key(integrator) == "RK4":
+        F = np.concatenate([np.concatenate([zero, eye], -1), np.concatenate([-A, zero], -1)], 1)  # (n x 2nq x 2nq)
+        hF = h * F
+        hF2 = hF @ hF
+        hF3 = hF2 @ hF
+        I2 = np.broadcast_to(np.eye(2 * nq, dtype=dtype), hF.shape)
+        Phi = I2 + hF + hF2 / 2 + hF3 / 6 + hF3 @ hF / 24
+        Bm = np.concatenate([zero, Minv], 1)  # (n x 2nq x nq)
+        Gam = h * (I2 + hF / 2 + hF2 / 6 + hF3 / 24) @ Bm
+        return Phi, Gam
+    # semi-implicit Euler (and the implicit variants, identical to first order without damping)
+    Phi = np.concatenate([np.concatenate([eye - h * h * A, h * eye], -1), np.concatenate([-h * A, eye], -1)], 1)
+    Gam = np.concatenate([h * h * Minv, h * Minv], 1)
+    return Phi, Gam
 
 
-def linear_response(M: np.ndarray, K: np.ndarray, time: np.ndarray) -> Response:
-    """G(t) for M ddq + K dq = dtau from rest. M, K: (nq x nq); time: (nt,) s."""
-    return linear_responses(np.asarray(M, float)[None], np.asarray(K, float)[None], time)[0]
+def _propagate(Phi: np.ndarray, Gam: np.ndarray, nstep: int, nout: int) -> np.ndarray:
+    """First ``nout`` rows of S[k] = sum_{i<k} Phi^i Gam for k = 0..nstep: (n x nstep+1 x nout x m).
+
+    Blocked: the first B = ceil(sqrt(nstep)) steps are stepped, then every later
+    block of B steps is S[jB + i] = S[jB] + Phi^(jB) S[i], all blocks in one batched
+    product, so the cost in Python calls is ~2 sqrt(nstep), not nstep.
+    """
+    n, s, m = Gam.shape
+    dtype = np.result_type(Phi, Gam)
+    if nstep == 0:
+        return np.zeros((n, 1, nout, m), dtype)
+    B = max(1, int(math.ceil(math.sqrt(nstep))))
+    J = -(-nstep // B)  # blocks of B steps: block j holds steps jB + 1 .. jB + B
+    with np.errstate(all="ignore"):  # an unstable run may overflow to inf far beyond any horizon
+        head = np.zeros((n, B + 1, s, m), dtype)
+        x = head[:, 0]
+        for i in range(1, B + 1):
+            x = Phi @ x + Gam
+            head[:, i] = x
+        powers = np.empty((n, J, s, s), dtype)  # Phi^(jB)
+        bases = np.empty((n, J, s, m), dtype)  # S[jB]
+        PB = np.linalg.matrix_power(Phi, B) if n else Phi
+        P = np.broadcast_to(np.eye(s, dtype=dtype), (n, s, s))
+        base = np.zeros((n, s, m), dtype)
+        for j in range(J):
+            powers[:, j] = P
+            bases[:, j] = base
+            base = base + P @ head[:, B]
+            P = PB @ P
+        tail = np.swapaxes(head[:, 1:], 1, 2).reshape(n, 1, s, B * m)  # S[1..B] side by side
+        blk = (powers[:, :, :nout] @ tail).reshape(n, J, nout, B, m)
+        blk = blk + bases[:, :, :nout, None, :]
+        out = np.empty((n, J * B + 1, nout, m), dtype)
+        out[:, 0] = 0
+        out[:, 1:] = np.swapaxes(blk, 2, 3).reshape(n, J * B, nout, m)
+    return out[:, : nstep + 1]
 
 
-def linear_responses(Ms: np.ndarray, Ks: np.ndarray, time: np.ndarray) -> list[Response]:
-    """`linear_response` for a stack of cases on one time grid. Ms, Ks: (n x nq x nq)."""
+def discrete_G(Ms, Ks, h: float, nstep: int, integrator: str = "EULER") -> np.ndarray:
+    """G (n x nstep+1 x nq x nq) with dq(k h) = G[k] dtau, from rest, stepped like the simulator.
+
+    Ms, Ks: (n x nq x nq). An unstable run may overflow to inf (or nan) long after any horizon.
+    """
     Ms = np.asarray(Ms, float)
     Ks = np.asarray(Ks, float)
-    time = np.asarray(time, float)
-    n, nq = Ms.shape[0], Ms.shape[-1]
+    nq = Ms.shape[-1]
     if nq == 0:
-        return [Response(time, np.zeros((len(time), 0, 0)), Stability("marginal", 0.0, ())) for _ in range(n)]
-    A = np.linalg.solve(Ms, Ks)
-    mu, V = np.linalg.eig(A)  # (n x nq), (n x nq x nq)
-    good = np.linalg.cond(V) < 1e8
-    out = []
-    if np.any(good):
-        Vg, mug = V[good], mu[good]
-        W = np.linalg.solve(Vg, np.linalg.inv(Ms[good]).astype(Vg.dtype))
-        if np.iscomplexobj(Vg) and np.all(np.abs(np.imag(mug)) == 0) and np.all(np.imag(Vg) == 0):
-            Vg, W, mug = np.real(Vg), np.real(W), np.real(mug)
-        gt = _g(mug, time)  # (ng x nt x nq)
-        # G_ij(t) = sum_k g_k(t) V_ik W_kj: one matrix product per case over the whole time grid
-        B = (np.swapaxes(Vg, 1, 2)[:, :, :, None] * W[:, :, None, :]).reshape(len(mug), nq, nq * nq)
-        G_good = np.real(gt @ B).reshape(len(mug), len(time), nq, nq)
-    k = 0
-    for i in range(n):
-        if good[i]:
-            G = G_good[k]
-            k += 1
-        else:
-            G = _stepped(Ms[i], Ks[i], time)
-        out.append(Response(time, G, _classify(mu[i])))
-    return out
+        return np.zeros((Ms.shape[0], nstep + 1, 0, 0))
+    Phi, Gam = step_matrices(Ms, Ks, h, integrator)
+    return _propagate(Phi, Gam, nstep, nq)
+
+
+def discrete_response(M, K, h: float, nstep: int, integrator: str = "EULER") -> np.ndarray:
+    """G (nstep+1 x nq x nq) of one case (see `discrete_G`)."""
+    return discrete_G(np.asarray(M, float)[None], np.asarray(K, float)[None], h, nstep, integrator)[0]
+
+
+def _mode_steps(mu: np.ndarray, h: float, integrator: str) -> np.ndarray:
+    """The two eigenvalues z (k x 2) of the 2 x 2 step matrix of each scalar mode mu (k,)."""
+    with np.errstate(all="ignore"):  # a mode far beyond the integrator's reach: inf is the answer
+        Phi, _ = step_matrices(np.ones((mu.size, 1, 1), complex), mu[:, None, None], h, integrator)
+        tr = Phi[:, 0, 0] + Phi[:, 1, 1]
+        det = Phi[:, 0, 0] * Phi[:, 1, 1] - Phi[:, 0, 1] * Phi[:, 1, 0]
+        disc = np.sqrt(tr * tr / 4 - det)
+        return np.stack([tr / 2 + disc, tr / 2 - disc], axis=-1)
+
+
+def mode_growth(mu, h: float, integrator: str = "EULER") -> np.ndarray:
+    """Per mode, log of the integrator's growth per step minus the physical one: (...,) >= -inf.
+
+    mu: eigenvalues of M^-1 K (1/s^2), any shape. The physical mode grows like
+    exp(lambda t), lambda = Re sqrt(-mu) >= 0; the stepped one like |z|^k with z
+    the largest eigenvalue of its 2 x 2 step matrix. Positive: the integrator
+    makes the mode grow faster than it does (e.g. Euler, h sqrt(mu) > 2).
+    """
+    mu = np.asarray(mu, complex)
+    flat = mu.reshape(-1)
+    if flat.size == 0:
+        return np.zeros(mu.shape)
+    with np.errstate(all="ignore"):
+        z = np.max(np.abs(_mode_steps(flat, h, integrator)), axis=-1)
+        lam = np.maximum(np.real(np.sqrt(-flat)), 0.0)
+        out = np.where(np.isnan(z), np.inf, np.log(z) - h * lam)
+    return out.reshape(mu.shape)
+
+
+def mode_phase(mu, h: float, integrator: str = "EULER") -> np.ndarray:
+    """Per case, the largest phase advance per step of any stepped mode (rad; 0 if none oscillates).
+
+    mu (n x nq). The drift G[k] turns by at most this angle per step: what a
+    sampling of the steps must resolve.
+    """
+    mu = np.asarray(mu, complex)
+    if mu.size == 0:
+        return np.zeros(mu.shape[:-1])
+    z = _mode_steps(mu.reshape(-1), h, integrator)
+    with np.errstate(all="ignore"):
+        return np.nan_to_num(np.max(np.abs(np.angle(z)), axis=-1), nan=np.pi).reshape(mu.shape).max(axis=-1)
+
+
+def fidelity(mu, h: float, nstep: int, integrator: str = "EULER", *, growth=None) -> Fidelity:
+    """Does the integrator at timestep h represent the modes mu over nstep steps? See `Fidelity`.
+
+    ``growth``: `mode_growth` of mu when already computed (batched over cases).
+    """
+    mu = np.asarray(mu, complex).reshape(-1)
+    if mu.size == 0 or nstep <= 0:
+        return Fidelity(True, 1.0, 0.0, None, "")
+    growth = mode_growth(mu, h, integrator) if growth is None else np.asarray(growth).reshape(-1)
+    excess = np.maximum(growth, 0.0) * nstep
+    k = int(np.argmax(excess))
+    gain = float(np.exp(min(excess[k], 700.0)))
+    freq = float(np.sqrt(abs(mu[k])))
+    if gain <= SPURIOUS_GAIN:
+        return Fidelity(True, gain, freq, None, "")
+    duration = nstep * h
+    lo, hi = 0.0, h  # bisection on the timestep: the largest one at which every mode is represented
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        n_mid = max(1, int(round(duration / mid)))
+        ok = np.max(np.maximum(mode_growth(mu, mid, integrator), 0.0)) * n_mid <= math.log(SPURIOUS_GAIN)
+        lo, hi = (mid, hi) if ok else (lo, mid)
+    name = integrator_key(integrator)
+    text = (f"the {name} integrator at timestep {h:.3g} s does not represent the linearised dynamics: a mode of "
+            f"frequency {freq:.3g} rad/s (h x w = {h * freq:.3g}) is amplified by a factor {gain:.3g} over the run "
+            "that the physics does not have (numerical instability)")
+    return Fidelity(False, gain, freq, lo, text)
 
 
 def classify(mu) -> tuple[str, float]:
@@ -128,24 +289,66 @@ def classify(mu) -> tuple[str, float]:
     return "stable", growth
 
 
-def _classify(mu: np.ndarray) -> Stability:
-    """Stable / marginal / unstable from the eigenvalues of M^-1 K (1/s^2)."""
+def _stability(mu: np.ndarray) -> Stability:
     kind, growth = classify(mu)
     return Stability(kind, growth, tuple(complex(m) for m in mu))
 
 
-def _stepped(M, K, time) -> np.ndarray:
-    """G(t) by exact-enough stepping (fallback for defective M^-1 K)."""
-    nq = M.shape[0]
-    Minv = np.linalg.inv(M)
-    x = np.zeros((nq, nq))
-    v = np.zeros((nq, nq))
-    out = np.zeros((len(time), nq, nq))
-    for k in range(1, len(time)):
-        h = time[k] - time[k - 1]
-        for _ in range(4):
-            hs = h / 4
-            v = v + hs * Minv @ (np.eye(nq) - K @ x)
-            x = x + hs * v
-        out[k] = x
-    return out
+def linear_response(M, K, *, timestep: float, nstep: int, integrator: str = "EULER") -> Response:
+    """The `Response` of one case: M, K (nq x nq); G on the grid k h, k = 0..nstep."""
+    return linear_responses(np.asarray(M, float)[None], np.asarray(K, float)[None], timestep=timestep,
+                            nstep=nstep, integrator=integrator)[0]
+
+
+def linear_responses(Ms, Ks, *, timestep: float, nstep: int, integrator: str = "EULER") -> list[Response]:
+    """`linear_response` for a stack of cases with one grid and integrator. Ms, Ks: (n x nq x nq)."""
+    Ms = np.asarray(Ms, float)
+    Ks = np.asarray(Ks, float)
+    n, nq = Ms.shape[0], Ms.shape[-1]
+    time = np.arange(nstep + 1) * timestep
+    key = integrator_key(integrator)
+    if nq == 0:
+        return [Response(time, np.zeros((nstep + 1, 0, 0)), Stability("marginal", 0.0, ()), key,
+                         Fidelity(True, 1.0, 0.0, None, "")) for _ in range(n)]
+    mu = np.linalg.eigvals(np.linalg.solve(Ms, Ks))  # (n x nq)
+    G = discrete_G(Ms, Ks, timestep, nstep, key)
+    growth = mode_growth(mu, timestep, key)  # (n x nq), one call for every case
+    phase = mode_phase(mu, timestep, key)
+    return [Response(time, G[i], _stability(mu[i]), key, fidelity(mu[i], timestep, nstep, key, growth=growth[i]),
+                     float(phase[i])) for i in range(n)]
+
+
+# --------------------------------------------------------------------------------------
+# the continuous-time reference
+# --------------------------------------------------------------------------------------
+def _g(mu: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(1 - cos(sqrt(mu) t)) / mu, exact t^2/2 at mu = 0. Shapes: mu (k,), t (nt,) -> (nt x k)."""
+    mu = np.asarray(mu)
+    t2 = (t**2)[:, None]
+    x = mu[None, :] * t2
+    small = np.abs(x) < 1e-3
+    safe = np.where(small, 1.0, x)
+    with np.errstate(all="ignore"):
+        if np.iscomplexobj(x):
+            big = 2 * (1 - np.cos(np.sqrt(safe))) / safe
+        else:
+            r = np.sqrt(np.abs(safe))
+            big = np.where(safe > 0, 2 * (1 - np.cos(r)), 2 * (np.cosh(r) - 1)) / np.abs(safe)
+    xs = np.where(small, x, 0.0)  # the series only where it is used (x^2 of a huge x would overflow)
+    f = np.where(small, 1 - xs / 12 + xs * xs / 360, big)
+    return 0.5 * t2 * f
+
+
+def continuous_response(M, K, time) -> np.ndarray:
+    """G(t) (nt x nq x nq) of M ddq + K dq = dtau from rest in continuous time (diagonalisable M^-1 K).
+
+    G(t) = sum_k v_k w_k^T g(mu_k, t) with (mu_k, v_k) the eigenpairs of M^-1 K and
+    w_k the rows of V^-1 M^-1; g = t^2/2 for mu = 0, ~cosh(lambda t)/lambda^2 for mu < 0.
+    """
+    M = np.asarray(M, float)
+    K = np.asarray(K, float)
+    time = np.asarray(time, float)
+    mu, V = np.linalg.eig(np.linalg.solve(M, K))
+    W = np.linalg.solve(V, np.linalg.inv(M).astype(V.dtype))
+    gt = _g(mu, time)  # (nt x nq)
+    return np.real(np.einsum("ik,tk,kj->tij", V, gt, W))

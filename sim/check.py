@@ -19,10 +19,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from eqcheck.analysis.kinematics import forward_kinematics, topology
 from eqcheck.analysis.statics import tau_eq_jacobian, tau_eq_recursive
 from eqcheck.analysis.wrench import Load, LoadBatch, resolve_load
-from eqcheck.models.arm import ArmModel
+from eqcheck.models.arm import PRISMATIC, ArmModel
 from eqcheck.models.errors import InputError, fmt_bytes, fmt_count
 from eqcheck.models.scenario import MAX_STEPS, CaseSpec, Scenario
 from eqcheck.sim import mujoco_warnings
@@ -30,7 +29,9 @@ from eqcheck.sim.model import CheckModel, prepare
 from eqcheck.sim.rollout import (CONTROL_SPEC, STATE_SPEC, segment_steps, simulate_batch,  # noqa: F401
                                  simulate_steps, trajectories)
 from eqcheck.analysis.linear import Response, Stability, linear_response, linear_responses
-from eqcheck.sim.verdict import Verdict, horizon_and_resolution, judge
+from eqcheck.analysis.resolution import Horizon, horizons
+from eqcheck.analysis.roundoff import relative_difference, torque_magnitudes
+from eqcheck.sim.verdict import Verdict, judge
 from eqcheck.sim.wrenches import generalized_load, xfrc_applied
 
 MUJOCO_AGREEMENT = 1e-9  # relative: analytic vs MuJoCo inverse dynamics
@@ -103,8 +104,8 @@ class CaseResult:
     tau_eq: tuple[float, ...]
     tau_recursive: tuple[float, ...]
     tau_mujoco: tuple[float, ...]
-    mujoco_difference: float  # max |tau_eq - tau_mujoco| / torque scale
-    tau_scale: tuple[float, ...]
+    mujoco_difference: float  # max_j |tau_eq - tau_mujoco|_j / tau_scale_j
+    tau_scale: tuple[float, ...]  # per joint, the sizes of the terms summed in its torque (`analysis.roundoff`)
     M: np.ndarray  # (nq x nq) joint-space inertia at q0 (MuJoCo)
     K: np.ndarray  # (nq x nq) d tau_eq / dq at q0 (analytic, central differences), loads following their points
     K_simulated: np.ndarray  # (nq x nq) the same for the loads as MuJoCo gets them (see `simulated_loads`)
@@ -118,6 +119,8 @@ class CaseResult:
     reactions: np.ndarray | None = None  # (nq x 6): [force N; moment N m about the joint anchor], world axes
     mujoco_bodies: tuple[int, ...] = ()  # MuJoCo body id of each arm body (by name; MuJoCo's order may differ)
     switched_off: tuple[tuple[str, str], ...] = ()  # (short label, note) of what the check switched off
+    tau_floor: tuple[float, ...] = ()  # per joint, the round-off torque error of tau_eq vs MuJoCo (N m | N)
+    q_simulated: tuple[float, ...] = ()  # q0 as simulated (revolute joints beyond a turn reduced modulo 2 pi)
 
     @property
     def passed(self) -> bool:
@@ -147,6 +150,10 @@ class CaseResult:
             "tau_recursive": list(self.tau_recursive),
             "tau_mujoco": list(self.tau_mujoco),
             "mujoco_difference": self.mujoco_difference,
+            "recursive_difference": relative_difference(self.tau_eq, self.tau_recursive, self.tau_scale),
+            "tau_scale": list(self.tau_scale),
+            "tau_floor": list(self.tau_floor),
+            "q_simulated": list(self.q_simulated or self.case.q),
             "stability": {"kind": self.stability.kind, "growth_rate": self.stability.growth_rate},
             "notes": list(self.notes),
             "switched_off": [label for label, _ in self.switched_off],
@@ -164,9 +171,17 @@ class CaseResult:
             "horizon": v.horizon,
             "horizon_method": v.method,
             "resolution": [_finite(x) for x in v.resolution],
+            "resolution_worst": _finite(v.resolution_worst),
+            "resolution_worst_exact": v.resolution_exact,
             "implied_torque_error": [_finite(x) for x in v.implied_error],
+            "residual": [_finite(x) for x in v.residual],
+            "residual_floor": list(v.residual_floor),
+            "residual_text": v.residual_text,
+            "verdict": v.verdict,
             "passed": self.passed,
             "reasons": list(v.reasons),
+            "advice": list(v.advice),
+            "warnings": list(v.warnings),
             "log": self.log,
             "claimed": None,
         })
@@ -176,8 +191,11 @@ class CaseResult:
                 "tau": list(self.claimed.tau),
                 "error": [a - b for a, b in zip(self.claimed.tau, self.tau_eq)],
                 "max_drift": _finite(c.max_drift),
+                "verdict": c.verdict,
                 "passed": c.passed,
                 "reasons": list(c.reasons),
+                "residual": [_finite(x) for x in c.residual],
+                "residual_text": c.residual_text,
             }
         return json_safe(d)
 
@@ -210,6 +228,8 @@ class _Prepared:
     reactions: np.ndarray | None
     tau_mujoco: np.ndarray
     tau_scale: np.ndarray
+    tau_floor: np.ndarray
+    q_sim: np.ndarray
     M: np.ndarray
     K: np.ndarray
     K_sim: np.ndarray
@@ -274,7 +294,7 @@ def prepare_cases(cases, arm: ArmModel, cm: CheckModel) -> list[_Prepared]:
         groups.setdefault((c.gravity, tuple(ld.body for ld in loads)), []).append(k)
     for (gravity, bodies), ks in groups.items():
         n, nl = len(ks), len(bodies)
-        Q = np.array([cases[k].q for k in ks], float).reshape(n, arm.nq)
+        Q = simulated_pose(arm, np.array([cases[k].q for k in ks], float).reshape(n, arm.nq))
         lb = LoadBatch(
             bodies=np.array(bodies, int),
             points=np.array([[ld.point for ld in loads_all[k]] for k in ks], float).reshape(n, nl, 3),
@@ -308,13 +328,41 @@ def prepare_cases(cases, arm: ArmModel, cm: CheckModel) -> list[_Prepared]:
                            forces=load_xfrc_all[..., :3], moments=load_xfrc_all[..., 3:])
         K = stiffness_batch(arm, Q, lb, gravity=gravity)
         K_sim = stiffness_batch(arm, Q, lb_sim, gravity=gravity)
-        scale = torque_scale_batch(arm, Q, lb, gravity=gravity)
+        mags = torque_magnitudes(arm, Q, lb, gravity=gravity)
         for i, k in enumerate(ks):
             tau_mj, M, xfrc, load_xfrc = mj[i]
+            notes = list(cm.notes) + list(cases[k].notes)
+            moved = np.flatnonzero(Q[i] != np.asarray(cases[k].q, float))
+            if moved.size:
+                notes.append("q0 of " + ", ".join(f"{arm.joints[j].name} ({cases[k].q[j]:.17g} rad)" for j in moved)
+                             + " reduced modulo 2 pi for the simulation, to "
+                             + ", ".join(f"{Q[i, j]:.17g}" for j in moved) + " rad (the same pose; the float "
+                             "spacing of a large angle would swallow the simulator's steps)")
             out[k] = _Prepared(cases[k], arm, cm, model, loads_all[k], tau[i], tau_rec[i], reactions[i], tau_mj,
-                               scale[i], M, K[i], K_sim[i], xfrc, load_xfrc,
-                               list(cm.notes) + list(cases[k].notes))
+                               mags.scale[i], mags.floor[i], Q[i], M, K[i], K_sim[i], xfrc, load_xfrc, notes)
     return out
+
+
+TWO_PI_HI = 6.28318530717958623  # 2 pi = TWO_PI_HI + TWO_PI_LO, to twice double precision
+TWO_PI_LO = 2.4492935982947064e-16
+TURN = 2 * np.pi
+
+
+def simulated_pose(arm: ArmModel, Q: np.ndarray) -> np.ndarray:
+    """Q (n x nq) with every revolute coordinate beyond one turn (|q| > 2 pi) reduced into [-pi, pi].
+
+    The same pose; but the float spacing of a large angle (1e5 turns: 1e-10 rad)
+    would swallow the simulator's position steps. k x 2 pi is subtracted in two
+    parts (Cody-Waite), so the reduced angle is off by ~1e-16 |k| rad, not the
+    2.4e-16 |k| rad of subtracting k x fl(2 pi).
+    """
+    Q = np.array(Q, float, copy=True)
+    rev = np.array([j.kind != PRISMATIC for j in arm.joints], bool)
+    big = rev[None, :] & (np.abs(Q) > TURN)
+    if np.any(big):
+        k = np.round(Q[big] / TURN)
+        Q[big] = (Q[big] - k * TWO_PI_HI) - k * TWO_PI_LO
+    return Q
 
 
 def stiffness_batch(arm: ArmModel, Q: np.ndarray, loads: LoadBatch, *, gravity: bool) -> np.ndarray:
@@ -330,43 +378,6 @@ def stiffness_batch(arm: ArmModel, Q: np.ndarray, loads: LoadBatch, *, gravity: 
                    forces=np.asarray(loads.forces)[:, None], moments=np.asarray(loads.moments)[:, None])
     T = np.asarray(tau_eq_jacobian(arm, QQ, lb, gravity=gravity)).reshape(n, 2 * nq, nq)
     return np.swapaxes((T[:, :nq] - T[:, nq:]) / (2 * h), 1, 2)
-
-
-def torque_scale_batch(arm: ArmModel, Q: np.ndarray, loads: LoadBatch, *, gravity: bool) -> np.ndarray:
-    """Per joint, sum_k |J_kj| |W_k| over every term of every wrench's contribution (n x nq, N m or N).
-
-    The round-off of an independently computed torque is a few eps of this sum of
-    magnitudes, not of the total, which may cancel to zero (a force through a
-    joint axis, a balanced pose). Q (n x nq); loads per pose; vectorised over poses and terms.
-    """
-    n, nq = Q.shape
-    if nq == 0:
-        return np.zeros((n, 0))
-    kin = forward_kinematics(arm, Q)
-    topo = topology(arm)
-    bodies = [int(b) for b in loads.bodies]
-    points = [kin.point(b, np.asarray(loads.points)[:, t]) for t, b in enumerate(bodies)]  # each (n x 3)
-    wrenches = [np.concatenate([np.asarray(loads.moments)[:, t], np.asarray(loads.forces)[:, t]], axis=-1)
-                for t in range(len(bodies))]
-    if gravity:
-        g = np.asarray(arm.gravity)
-        for i, b in enumerate(arm.bodies):
-            if b.mass > 0:
-                bodies.append(i)
-                points.append(np.asarray(kin.coms)[:, i])
-                wrenches.append(np.broadcast_to(np.concatenate([np.zeros(3), b.mass * g]), (n, 6)))
-    if not bodies:
-        return np.zeros((n, nq))
-    p = np.stack(points, axis=1)  # (n x T x 3) world
-    w = np.abs(np.stack(wrenches, axis=1))  # (n x T x 6) [moment; force]
-    z = np.asarray(kin.joint_axes)[:, None]  # (n x 1 x nq x 3)
-    a = np.asarray(kin.joint_anchors)[:, None]
-    rev = np.asarray(topo.joint_revolute)[None, None, :, None]
-    lin = np.where(rev, np.cross(z, p[:, :, None, :] - a), z)  # (n x T x nq x 3)
-    ang = np.where(rev, z, 0.0)
-    per_term = (np.abs(ang) * w[:, :, None, :3]).sum(-1) + (np.abs(lin) * w[:, :, None, 3:]).sum(-1)
-    mask = np.asarray(topo.ancestor_joints)[bodies]  # (T x nq)
-    return (mask[None] * per_term).sum(axis=1)
 
 
 def controls_for(cm: CheckModel, tau: np.ndarray) -> tuple[np.ndarray, list[Saturation]]:
@@ -460,12 +471,12 @@ def check_cost(items: list[_Prepared], *, log_every=None) -> CheckCost:
         seg = segment_steps(m, nb, nstep)
         parts["states"] = max(parts["states"], 8 * nb * seg * (nstate + 2 * nq))
         parts["controls"] = max(parts["controls"], 8 * nb * seg * ncontrol)
-    # the batched linear response's work array g(t) (complex) of up to RESPONSE_CHUNK cases of one grid at once
+    # the batched discrete propagation's work arrays (two more of G's size) of up to RESPONSE_CHUNK cases at once
     grids: dict[tuple, int] = {}
     for it in items:
         key = (it.arm.nq, max(1, int(round(it.case.duration / it.case.timestep))) + 1)
         grids[key] = min(grids.get(key, 0) + 1, RESPONSE_CHUNK)
-    parts["responses"] += max((16 * n * nt * nq for (nq, nt), n in grids.items()), default=0)
+    parts["responses"] += max((16 * n * nt * nq * nq for (nq, nt), n in grids.items()), default=0)
     return CheckCost(steps_total, int(sum(parts.values())), parts, worst)
 
 
@@ -543,16 +554,13 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
         sims = [(ks, h, pool.submit(_simulate_group, [items[jobs[k][0]] for k in ks], [ctrls[k] for k in ks], nstep,
                                     use_rollout=use_rollout, nthread=nthread))
                 for (_, nstep, h), ks in groups.items()]
-        responses = _responses(items)
-        horizons: dict[int, tuple] = {}
+        responses, hzs = _responses(items)
         times: dict[tuple, np.ndarray] = {}
         for i, it in enumerate(items):
             nt = max(1, int(round(it.case.duration / it.case.timestep))) + 1
             grid = (nt, it.case.timestep)
             if grid not in times:
                 times[grid] = np.arange(nt) * it.case.timestep
-            horizons[i] = horizon_and_resolution(time=times[grid], response=responses[i],
-                                                 tolerance=it.case.tolerance, tau_scale=it.tau_scale)
         traj: dict[int, tuple] = {}  # job -> (q, qdot, drift) (nt x nq each), views into one array per group
         for ks, h, fut in sims:
             Q, V, T, messages = fut.result()
@@ -571,30 +579,34 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
                 if k in breaks:  # what follows MuJoCo's stop is not this case's motion: never let it pass
                     Q[n, breaks[k].step + 1:] = np.nan
                     V[n, breaks[k].step + 1:] = np.nan
-            D = Q - np.array([items[jobs[k][0]].case.q for k in ks], float).reshape(len(ks), 1, -1)
+            D = Q - np.array([items[jobs[k][0]].q_sim for k in ks], float).reshape(len(ks), 1, -1)
             for n, k in enumerate(ks):
                 traj[k] = (Q[n], V[n], D[n])
+    with mujoco_warnings.captured():  # after the rollouts: the handler is global; the runs report MuJoCo's warnings
+        residuals = _residuals(items, jobs, ctrls)
     runs: dict[tuple[int, str], Run] = {}
     for k, (i, label, tau) in enumerate(jobs):
         it = items[i]
         q, qdot, drift = traj[k]
         time = times[(len(q), it.case.timestep)]
         extra = [str(x) for x in sats[k]]
+        stopped = None
         if k in breaks:
-            extra.append(f"MuJoCo stopped simulating the case at t = {breaks[k].step * it.case.timestep:.6g} s "
-                         f"({breaks[k].what}): the run diverged")
+            stopped = (breaks[k].step * it.case.timestep,
+                       f"MuJoCo stopped simulating the case at t = {breaks[k].step * it.case.timestep:.6g} s "
+                       f"({breaks[k].what}): the run diverged")
         effort = np.broadcast_to(joint_effort(it.cm, ctrls[k]), q.shape)  # constant: one row, read-only
-        verdict = judge(time=time, drift=drift, response=responses[i], tolerance=it.case.tolerance,
-                        tau_scale=it.tau_scale, extra_reasons=extra, joint_names=it.arm.joint_names,
-                        joint_units=[j.unit for j in it.arm.joints],
-                        horizon=horizons[i])
+        verdict = judge(time=time, drift=drift, response=responses[i], horizon=hzs[i], tolerance=it.case.tolerance,
+                        tau_scale=it.tau_scale, linear_size=linear_size(it.arm, it.case.tolerance),
+                        residual=residuals[k], residual_floor=it.tau_floor, extra_reasons=extra, stopped=stopped,
+                        joint_names=it.arm.joint_names, joint_units=[j.unit for j in it.arm.joints])
         runs[(i, label)] = Run(label, tuple(map(float, tau)), tuple(map(float, ctrls[k])), time, q, qdot, effort,
                                drift, verdict, tuple(str(x) for x in sats[k]), tuple(sats[k]))
     results = []
     for i, it in enumerate(items):
         diff = mujoco_difference(it)
         notes = list(it.notes) + warned.get(i, [])
-        if diff > MUJOCO_AGREEMENT and np.max(np.abs(it.tau_eq - it.tau_mujoco)) > 1e-12:
+        if diff > MUJOCO_AGREEMENT:
             notes.append(f"analytic tau_eq differs from MuJoCo's inverse dynamics by {diff:.3g} (relative): "
                          "the model description and the simulated model disagree")
         at_limit = [j.name for j, x in zip(it.arm.joints, it.case.q)
@@ -627,7 +639,7 @@ def _simulate_group(its: list[_Prepared], ctrls, nstep: int, *, use_rollout: boo
     """q and qdot (nrun x nstep + 1 x nq each, arm joint order), the states' times (nrun x nstep) and MuJoCo's
     warnings (one list for the rollout, one per run for the plain loop) of runs of one model and step count."""
     names = its[0].cm.names
-    qpos0s = np.array([it.cm.names.qpos(it.case.q) for it in its])
+    qpos0s = np.array([it.cm.names.qpos(it.q_sim) for it in its])
     xf = np.array([it.xfrc for it in its])
     cs = np.array(ctrls)
     if use_rollout:
@@ -648,29 +660,73 @@ def _simulate_group(its: list[_Prepared], ctrls, nstep: int, *, use_rollout: boo
     return Q, V, T, per_run
 
 
-def _responses(items: list[_Prepared]) -> dict[int, Response]:
-    """The linear drift response of every case, batched over cases with the same size and time grid."""
+def _responses(items: list[_Prepared]) -> tuple[dict[int, Response], dict[int, Horizon]]:
+    """The linear drift response and the horizon of every case, batched over cases with the same size, time
+    grid and integrator."""
     groups: dict[tuple, list[int]] = {}
     for i, it in enumerate(items):
         nstep = max(1, int(round(it.case.duration / it.case.timestep)))
-        groups.setdefault((it.arm.nq, nstep, it.case.timestep), []).append(i)
+        groups.setdefault((it.arm.nq, nstep, it.case.timestep, _integrator_name(it.model)), []).append(i)
     out: dict[int, Response] = {}
-    for (nq, nstep, h), idx in groups.items():
-        time = np.arange(nstep + 1) * h
+    hz: dict[int, Horizon] = {}
+    for (nq, nstep, h, integrator), idx in groups.items():
         for k in range(0, len(idx), RESPONSE_CHUNK):  # bounded memory: G is (n x nt x nq x nq)
             chunk = idx[k:k + RESPONSE_CHUNK]
             rs = linear_responses(np.array([items[i].M for i in chunk]), np.array([items[i].K_sim for i in chunk]),
-                                  time)
+                                  timestep=h, nstep=nstep, integrator=integrator)
             out.update(zip(chunk, rs))
+            hs = horizons(np.array([r.G for r in rs]).reshape(len(chunk), nstep + 1, nq, nq), rs[0].time,
+                          tolerances=[items[i].case.tolerance for i in chunk],
+                          floors=np.array([items[i].tau_floor for i in chunk]).reshape(len(chunk), nq),
+                          phases=[r.phase for r in rs])
+            hz.update(zip(chunk, hs))
+    return out, hz
+
+
+def _residuals(items: list[_Prepared], jobs, ctrls) -> dict[int, np.ndarray]:
+    """`initial_residual` of every run (job index -> (nq,) in arm joint order)."""
+    data: dict[int, mujoco.MjData] = {}
+    out = {}
+    for k, (i, _, _) in enumerate(jobs):
+        it = items[i]
+        if id(it.model) not in data:
+            data[id(it.model)] = mujoco.MjData(it.model)
+        d = data[id(it.model)]
+        out[k] = initial_residual(it.model, d, it.cm.names.qpos(it.q_sim), ctrls[k], it.xfrc, names=it.cm.names)
     return out
 
 
+def initial_residual(model: mujoco.MjModel, data: mujoco.MjData, qpos, ctrl, xfrc, *, names=None) -> np.ndarray:
+    """The generalised force imbalance MuJoCo sees at t = 0 (N m | N): M qacc(0) from rest at ``qpos``.
+
+    With the check's control (actuator gear, gain and clamping as MuJoCo applies them)
+    and ``xfrc_applied`` (nbody x 6): mj_forward's ``qfrc_smooth`` (actuator + applied
+    + passive - bias, xfrc_applied mapped in), which is M qacc when nothing constrains
+    the arm. For small drift the drift is G(t) times this force: it is the sharpest
+    evidence the simulator gives of how far the applied torques are from its own
+    equilibrium. ``names`` (`sim.model.NameMap`): returned in arm joint order, else (nv,).
+    """
+    mujoco.mj_resetData(model, data)
+    data.qpos[:] = qpos
+    data.ctrl[:] = ctrl
+    data.xfrc_applied[:] = xfrc
+    mujoco.mj_forward(model, data)
+    r = data.qfrc_smooth.copy()
+    return names.joint_v(r) if names is not None else r
+
+
+def linear_size(arm: ArmModel, tolerance: float) -> float:
+    """The tolerance as a size for the linear model's validity: rad, or m over the arm's reach (prismatic only)."""
+    if any(j.kind != PRISMATIC for j in arm.joints):
+        return tolerance
+    reach = sum(float(np.linalg.norm(b.pos)) + float(np.linalg.norm(b.com)) for b in arm.bodies) or 1.0
+    return tolerance / reach
+
+
 def mujoco_difference(it: _Prepared) -> float:
-    """max_j |tau_eq - tau_mujoco|_j / scale_j: the analytic vs MuJoCo disagreement, relative to round-off scale."""
-    if not it.arm.nq:
-        return 0.0
-    floor = 1e-12 * max(float(np.max(it.tau_scale)), 1e-300)
-    return float(np.max(np.abs(it.tau_eq - it.tau_mujoco) / np.maximum(it.tau_scale, floor)))
+    """max_j |tau_eq - tau_mujoco|_j / tau_scale_j: the analytic vs MuJoCo disagreement, relative to the torque
+    scale (the sizes of the terms summed in each joint's torque, `analysis.roundoff`)."""
+    return relative_difference(it.tau_eq, it.tau_mujoco, it.tau_scale)
 
 
 def _result(it: _Prepared, stability: Stability, analytic: Run | None, claimed: Run | None, notes) -> CaseResult:
@@ -681,6 +737,7 @@ def _result(it: _Prepared, stability: Stability, analytic: Run | None, claimed: 
         K_simulated=it.K_sim, load_xfrc=it.load_xfrc, integrator=_integrator_name(it.model),
         stability=stability, analytic=analytic, claimed=claimed, notes=tuple(notes), reactions=it.reactions,
         mujoco_bodies=tuple(int(b) for b in it.cm.names.body_id), switched_off=it.cm.switched_off,
+        tau_floor=tuple(map(float, it.tau_floor)), q_simulated=tuple(map(float, it.q_sim)),
     )
 
 
@@ -739,7 +796,8 @@ def analytic_only(scenario: Scenario) -> list[CaseResult]:
     """The `torques` subcommand: both methods and MuJoCo's inverse dynamics, no simulation."""
     out = []
     for it in _prepare_all(scenario):
-        resp = linear_response(it.M, it.K_sim, np.zeros(1))
+        resp = linear_response(it.M, it.K_sim, timestep=it.case.timestep, nstep=0,
+                               integrator=_integrator_name(it.model))
         out.append(_result(it, resp.stability, None, None, it.notes))
     return out
 

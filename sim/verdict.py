@@ -1,56 +1,119 @@
-"""Drift verdicts that are honest about unstable equilibria.
+"""Drift verdicts: pass, fail or undecided, each with its reasons, honest about unstable equilibria.
 
-The linear drift model ``dq(t) = G(t) dtau`` of `analysis.linear` (from the
-joint inertia M and the stiffness K = d tau_eq/dq at the pose) gives:
+The linear drift model ``dq[k] = G[k] dtau`` of `analysis.linear` (the joint
+inertia M and the stiffness K = d tau_eq/dq at the pose, stepped like the
+simulator's integrator) and `analysis.resolution` give the judged horizon, the
+per-joint resolution and the worst-direction resolution. A verdict is
 
-* **Resolution** of joint j: the smallest torque error on joint j alone that
-  this horizon and tolerance would catch, ``tol / max_t max_i |G_ij(t)|``.
-* **Horizon**: an independently computed torque is never bitwise equal to the
-  simulator's own, and an unstable pose amplifies that round-off like
-  exp(lambda t). The verdict therefore judges the drift only up to the time at
-  which a torque error of round-off size (``ROUNDOFF`` x eps x the torque scale of
-  each joint) could have grown to a tenth of the tolerance; the result says so.
+* **fail** when the drift within the judged horizon exceeds the tolerance, the
+  run diverged, or a motor saturated: the torques do not hold the pose (a
+  round-off error cannot have caused it: within the horizon its drift is at most
+  a tenth of the tolerance);
+* **undecided** when the drift stays within the tolerance but the run cannot show
+  that it means anything: the integrator does not represent the linearised
+  dynamics at this timestep, the horizon is too short to resolve a useful torque
+  error, or the tolerance takes the drift past where the linear model holds. Each
+  comes with what to change (timestep, duration, tolerance);
+* **pass** otherwise, with what it could have missed: any error below the
+  resolution (per joint) or ``resolution_worst`` (in its worst direction).
+
+Beside the drift, every run carries its **t = 0 residual**: the generalised force
+imbalance MuJoCo sees at the start (M qacc(0), with the check's control and
+``xfrc_applied``), compared with the round-off floor.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from eqcheck.analysis.linear import Response
+from eqcheck.analysis.resolution import FLOOR_SHARE, MIN_STEPS, Horizon
 
-EPS = np.finfo(float).eps
-ROUNDOFF = 100.0  # round-off floor in units of eps x torque scale
-FLOOR_SHARE = 0.1  # round-off may use at most this share of the tolerance
+__all__ = ["PASS", "FAIL", "UNDECIDED", "Verdict", "judge", "horizon_method", "residual_text", "LINEAR_DRIFT",
+           "NONLINEAR", "LINEAR_WARN", "LINEAR_LIMIT", "USEFUL_SHARE", "implied_torque_error"]
+
+PASS, FAIL, UNDECIDED = "pass", "fail", "undecided"
+USEFUL_SHARE = 0.1  # a horizon that cannot catch an error of this share of the torque scale resolves nothing useful
+LINEAR_DRIFT = 1e-3  # rad | m: the implied error is fitted while |drift| stays below this
+# The linear model's relative error grows with the drift amplitude d (rad, or m over the arm's reach): measured on
+# the 2R arm (hanging/inverted, stable and seed-like poses; the error that just reaches the tolerance in MuJoCo
+# against the linear resolution, per joint and sign) 0.0003 at d = 1e-3, 0.003 at 1e-2, 0.031 at 0.1, 0.11 at 0.3,
+# 0.26 at 1 rad: at most 0.36 d. The verdict takes NONLINEAR = 0.4 d: its resolutions are enlarged by this share.
+NONLINEAR = 0.4
+LINEAR_WARN = 0.01  # warn when the resolution is uncertain by more than 1 % ...
+LINEAR_LIMIT = 0.1  # ... and call the case undecided beyond 10 %: the linear model no longer holds
 
 
 @dataclass(frozen=True)
 class Verdict:
     """The judgement of one simulated drift.
 
+    ``verdict``: 'pass' | 'fail' | 'undecided' (``passed`` is verdict == 'pass');
     ``max_drift``: largest |q(t) - q0| over the judged horizon (rad or m);
     ``max_drift_full``: over the whole run; ``horizon``: seconds judged;
-    ``resolution``: per joint, the smallest torque error (N m or N) this horizon
-    and tolerance would catch; ``method``: how the horizon was chosen;
-    ``implied_error``: the torque error (per joint) that best explains the
-    observed drift under the linear model.
+    ``resolution``: per joint, the smallest torque error on that joint alone (N m
+    or N) this horizon and tolerance catch; ``resolution_worst``: the largest norm
+    of a torque error vector (SI) that could still pass, in its worst direction;
+    ``method``: how the horizon was chosen; ``implied_error``: the torque error
+    (per joint) that best explains the observed drift under the linear model;
+    ``reasons``: why it failed or is undecided; ``advice``: what to change;
+    ``warnings``: what the reader should know of a pass; ``residual``: per joint,
+    the generalised force imbalance at t = 0 as simulated (N m | N);
+    ``residual_floor``: the round-off floor it is compared with.
     """
 
-    passed: bool
+    verdict: str
     max_drift: float
     max_drift_full: float
     final_drift: tuple[float, ...]
     horizon: float
     resolution: tuple[float, ...]
+    resolution_worst: float
     method: str
     implied_error: tuple[float, ...]
     reasons: tuple[str, ...]
+    advice: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
+    residual: tuple[float, ...] = ()
+    residual_floor: tuple[float, ...] = ()
+    resolution_exact: bool = True
+
+    @property
+    def passed(self) -> bool:
+        return self.verdict == PASS
+
+    @property
+    def residual_text(self) -> str:
+        return residual_text(self.residual, self.residual_floor)
 
 
-def torque_floor(tau_scale: np.ndarray) -> np.ndarray:
-    """Round-off torque error per joint: ROUNDOFF * eps * scale (N m or N)."""
-    return ROUNDOFF * EPS * np.maximum(np.asarray(tau_scale, float), 1e-300)
+def residual_text(residual, floor, *, units: str = "N m") -> str:
+    """What the t = 0 residual says about the torques, in one sentence."""
+    r = np.asarray(residual, float)
+    f = np.asarray(floor, float)
+    if r.size == 0:
+        return "no joints"
+    if not np.all(np.isfinite(r)):
+        return "residual not finite"
+    big = float(np.max(np.abs(r)))
+    if np.all(np.abs(r) <= f):
+        return (f"residual {big:.1e} {units} within the round-off floor {float(np.max(f)):.1e}: the torques match "
+                "MuJoCo's equilibrium to round-off")
+    j = int(np.argmax(np.abs(r) - f))
+    return (f"residual {big:.3g} {units} above the round-off floor {float(f[j]):.1e} (joint #{j}): the applied torques "
+            "differ from MuJoCo's equilibrium torque by about the residual")
+
+
+def horizon_method(h: Horizon, response: Response, *, duration: float, tolerance: float) -> str:
+    """One sentence on how the horizon was chosen."""
+    if h.full:
+        return f"drift judged over the full {duration:.4g} s"
+    st = response.stability
+    return (f"drift judged over the first {h.seconds:.4g} s of {duration:.4g} s: the pose is {st.kind} (growth rate "
+            f"{st.growth_rate:.3g} 1/s) and a round-off torque error would exceed {FLOOR_SHARE:g} x tolerance after that")
 
 
 def judge(
@@ -58,80 +121,109 @@ def judge(
     time: np.ndarray,
     drift: np.ndarray,
     response: Response,
+    horizon: Horizon,
     tolerance: float,
-    tau_scale: np.ndarray,
+    tau_scale=None,
+    linear_size: float | None = None,
+    residual=(),
+    residual_floor=(),
     extra_reasons=(),
+    stopped: tuple[float, str] | None = None,
     joint_names=None,
     joint_units=None,
-    horizon=None,
 ) -> Verdict:
-    """Judge a drift record.
+    """Judge a drift record: time (nt,) s; drift (nt x nq) = q(t) - q0; the case's `Response` and `Horizon`.
 
-    time (nt,) s; drift (nt x nq) = q(t) - q0; response from `linear_response` on
-    the same time grid; tau_scale (nq,) the size of the torques summed in each
-    joint's equilibrium (for the round-off floor); ``horizon``: the case's
-    `horizon_and_resolution` when already computed for another run of it.
+    ``tau_scale`` (nq,): the torque scale (what a useful resolution is measured
+    against); ``linear_size``: the tolerance in units where the linear model's
+    error grows like `NONLINEAR` x size (rad for a revolute joint, m over the
+    arm's reach for a prismatic one; default: the tolerance); ``residual``,
+    ``residual_floor`` (nq,): the t = 0 residual and its round-off floor;
+    ``joint_names``, ``joint_units`` (nq,): for the reasons (SI units: 'rad' | 'm');
+    ``extra_reasons``: failures found elsewhere (saturation); ``stopped``: (time s, text) when
+    MuJoCo stopped simulating the run: a failure when it stopped within the judged horizon
+    (after it, round-off of an unstable pose, or an integrator's own instability, can have
+    grown that far; the run's notes say where it stopped).
     """
     absd = np.where(np.isfinite(drift), np.abs(drift), np.inf)  # a diverged state counts as infinite drift
     nt = len(time)
-    G = response.G
-    if horizon is None:
-        horizon = horizon_and_resolution(time=time, response=response, tolerance=tolerance, tau_scale=tau_scale)
-    last, horizon, method, resolution = horizon
+    last = min(horizon.last, nt - 1)
     window = absd[: last + 1]
     max_drift = float(window.max()) if window.size else 0.0
-    implied = implied_torque_error(G[: last + 1], drift[: last + 1])
-    reasons = list(extra_reasons)
-    if not np.all(np.isfinite(drift)):
-        reasons.append("the simulation diverged (non-finite state)")
+    implied = implied_torque_error(response.G[: last + 1], drift[: last + 1])
+    fid = response.fidelity
+    represented = fid is None or fid.represented
+    fails = list(extra_reasons)
+    if stopped is not None and stopped[0] <= horizon.seconds:  # later, round-off alone can have grown that far
+        fails.append(stopped[1])
+    diverged = not np.all(np.isfinite(drift[: last + 1]))
+    if diverged and represented:
+        fails.append("the simulation diverged (non-finite state)")
     if max_drift > tolerance:
         j = int(np.argmax(window.max(axis=0)))
         name = joint_names[j] if joint_names is not None else f"joint #{j}"
         unit = f" {joint_units[j]}" if joint_units is not None else ""
-        reasons.append(f"drift {max_drift:.3g}{unit} exceeds tolerance {tolerance:.3g}{unit} (largest at {name})")
-    if last < min(10, nt - 1):
-        reasons.append(f"horizon too short to judge ({horizon:.3g} s): the pose amplifies round-off too fast; "
-                       "use a smaller duration or a larger tolerance")
+        fails.append(f"drift {max_drift:.3g}{unit} exceeds tolerance {tolerance:.3g}{unit} (largest at {name})")
+    undecided, advice, warnings = [], [], []
+    if not represented:
+        undecided.append(fid.text)
+        advice.append(f"use a timestep of at most {0.5 * fid.max_timestep:.3g} s "
+                      f"(the integrator represents every mode below {fid.max_timestep:.3g} s)")
+    if last < min(MIN_STEPS, nt - 1):
+        undecided.append(f"horizon too short to judge ({horizon.seconds:.3g} s, {last} steps): the pose amplifies "
+                         "round-off too fast")
+        advice.append(_horizon_advice(response, tolerance))
+    else:
+        scale = float(np.linalg.norm(tau_scale)) if tau_scale is not None and len(tau_scale) else 0.0
+        if scale > 0 and horizon.resolution_worst > USEFUL_SHARE * scale:
+            undecided.append(f"the judged horizon ({horizon.seconds:.3g} s) resolves only torque errors above "
+                             f"{horizon.resolution_worst:.3g} (worst direction), more than {USEFUL_SHARE:g} x the "
+                             f"torque scale {scale:.3g}")
+            advice.append(_horizon_advice(response, tolerance))
+    size = tolerance if linear_size is None else linear_size
+    nonlinear = NONLINEAR * size  # relative uncertainty of the resolution from the model's nonlinearity
+    fine = tolerance * LINEAR_WARN / max(nonlinear, 1e-300)
+    if nonlinear > LINEAR_LIMIT:
+        undecided.append(f"tolerance {tolerance:.3g} takes the drift past where the linear model holds (its error "
+                         f"grows like {NONLINEAR:g} x drift: up to {nonlinear:.0%} here), so what the check could "
+                         "miss is not known")
+        advice.append(f"use a tolerance of at most {fine:.3g} for a resolution good to {LINEAR_WARN:.0%}")
+    elif nonlinear > LINEAR_WARN:
+        warnings.append(f"tolerance {tolerance:.3g} is large for the linear model: the resolution is enlarged by "
+                        f"{nonlinear:.0%} for its error (use at most {fine:.3g} for {LINEAR_WARN:.0%})")
+    grow = 1.0 + nonlinear
+    if fails:
+        state, reasons = FAIL, fails
+    elif undecided:
+        state, reasons = UNDECIDED, undecided
+    else:
+        state, reasons = PASS, []
     return Verdict(
-        passed=not reasons,
+        verdict=state,
         max_drift=max_drift,
         max_drift_full=float(absd.max()) if absd.size else 0.0,
         final_drift=tuple(float(x) for x in drift[-1]),
-        horizon=horizon,
-        resolution=tuple(float(x) for x in resolution),
-        method=method,
+        horizon=horizon.seconds,
+        resolution=tuple(float(x) * grow for x in horizon.resolution),
+        resolution_worst=float(horizon.resolution_worst) * grow,
+        method=horizon_method(horizon, response, duration=float(time[-1]), tolerance=tolerance),
         implied_error=tuple(float(x) for x in implied),
         reasons=tuple(reasons),
+        advice=tuple(dict.fromkeys(advice)) if state == UNDECIDED else (),
+        warnings=tuple(warnings),
+        residual=tuple(float(x) for x in residual),
+        residual_floor=tuple(float(x) for x in residual_floor),
+        resolution_exact=horizon.exact,
     )
 
 
-def horizon_and_resolution(*, time, response: Response, tolerance: float, tau_scale):
-    """(last judged index, horizon s, how it was chosen, resolution per joint) for one case.
-
-    Depends only on the case (its linear response, tolerance and torque scale), not on
-    the torque tried, so a case's analytic and claimed runs can share it (``judge(horizon=...)``).
-    """
-    nt = len(time)
-    G = response.G
-    floor = torque_floor(tau_scale)
-    floor_drift = np.max(np.abs(G) @ floor, axis=-1) if G.size else np.zeros(nt)
-    bound = np.maximum.accumulate(floor_drift)
-    ok = bound <= FLOOR_SHARE * tolerance
-    last = nt - 1 if ok.all() else max(int(np.argmin(ok)) - 1, 1)
-    horizon = float(time[last])
-    if last == nt - 1:
-        method = f"drift judged over the full {time[-1]:.4g} s"
-    else:
-        method = (f"drift judged over the first {horizon:.4g} s of {time[-1]:.4g} s: the pose is "
-                  f"{response.stability.kind} (growth rate {response.stability.growth_rate:.3g} 1/s) and a round-off "
-                  f"torque error would exceed {FLOOR_SHARE:g} x tolerance after that")
-    peak = np.max(np.abs(G[: last + 1]), axis=(0, 1)) if G.size else np.zeros(0)
-    with np.errstate(divide="ignore"):
-        resolution = np.where(peak > 0, tolerance / np.where(peak > 0, peak, 1), np.inf)
-    return last, horizon, method, resolution
-
-
-LINEAR_DRIFT = 1e-3  # rad | m: the linear model is trusted while |drift| stays below this
+def _horizon_advice(response: Response, tolerance: float) -> str:
+    lam = response.stability.growth_rate
+    if lam > 0:
+        return (f"the pose grows like exp({lam:.3g} t): each factor 10 of tolerance lengthens the horizon by "
+                f"{math.log(10) / lam:.3g} s (a shorter duration or timestep does not help); a less unstable pose "
+                "or a larger tolerance can be judged")
+    return "use a longer duration or a larger tolerance"
 
 
 def implied_torque_error(G: np.ndarray, drift: np.ndarray) -> np.ndarray:
@@ -147,7 +239,7 @@ def implied_torque_error(G: np.ndarray, drift: np.ndarray) -> np.ndarray:
     n = max(int(np.sum(small)), min(3, len(drift)))
     A = G[:n].reshape(-1, nq)
     b = drift[:n].reshape(-1)
-    if not np.any(A):
-        return np.zeros(nq)
+    if not np.any(A) or not np.all(np.isfinite(A)):
+        return np.zeros(nq) if not np.any(A) else np.full(nq, np.nan)
     sol, *_ = np.linalg.lstsq(A, b, rcond=None)
     return sol

@@ -322,7 +322,12 @@ def test_cli_json_contract(arms):
     for case in out["cases"]:
         assert keys <= set(case)
     assert out["cases"][0]["claimed"]["passed"] is False
-    assert set(out["cases"][0]["claimed"]) >= {"tau", "max_drift", "passed"}
+    assert set(out["cases"][0]["claimed"]) >= {"tau", "max_drift", "passed", "verdict", "residual"}
+    for case in out["cases"]:  # issue 12's contract: verdict, passed exactly for pass, resolution_worst, residual
+        assert case["verdict"] in ("pass", "fail", "undecided")
+        assert case["passed"] is (case["verdict"] == "pass")
+        assert isinstance(case["resolution_worst"], float) and len(case["residual"]) == len(case["joints"])
+    assert out["cases"][0]["claimed"]["verdict"] == "fail" and len(out["cases"][0]["claimed"]["residual"]) == 2
     assert out["cases"][1]["claimed"] is None
     res = subprocess.run([sys.executable, "-P", "-m", "eqcheck", "torques", str(path), "--json"],
                          capture_output=True, text=True, cwd=REPO)

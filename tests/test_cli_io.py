@@ -391,8 +391,11 @@ def test_a_diverging_run_inspected_plotted_and_reported_warns_nothing(tmp_path, 
 def test_linear_response_of_a_very_stiff_joint():
     import numpy as np
 
-    from eqcheck.analysis.linear import linear_responses
+    from eqcheck.analysis.linear import continuous_response, linear_responses
 
     k, t = 1e160, np.array([0.0, 0.5, 1.0])  # mu t^2 = 1e160: its square overflowed in the unused series branch
-    (r,) = linear_responses(np.ones((1, 1, 1)), np.full((1, 1, 1), k), t)
-    np.testing.assert_allclose(r.G[:, 0, 0], (1 - np.cos(np.sqrt(k) * t)) / k, rtol=1e-12, atol=0)
+    G = continuous_response(np.ones((1, 1)), np.full((1, 1), k), t)
+    np.testing.assert_allclose(G[:, 0, 0], (1 - np.cos(np.sqrt(k) * t)) / k, rtol=1e-12, atol=0)
+    # stepped like the simulator (Euler at h w = 5e79: unstable), without a warning, and said so
+    (r,) = linear_responses(np.ones((1, 1, 1)), np.full((1, 1, 1), k), timestep=0.5, nstep=2)
+    assert not r.fidelity.represented

@@ -174,7 +174,8 @@ def test_every_output_takes_its_finding_words_from_one_module(user, tmp_path, mo
     fig = drift_figure(log)
     titles = " ".join(ax.get_title(loc="left") for ax in fig.axes)
     for text in (run, doc, insp, titles):
-        assert "<V:True>" in text and "<C:False>" in text, text[:300]
+        # the verdict's state ('pass' | 'fail' | 'undecided') or, where only that is known, passed (a bool)
+        assert ("<V:pass>" in text or "<V:True>" in text) and ("<C:fail>" in text or "<C:False>" in text), text[:300]
     for text in (run, doc):
         assert "<T>" in text
     for text in (doc, titles):

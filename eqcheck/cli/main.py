@@ -1,7 +1,7 @@
 """`eqcheck`: the command line, a thin layer over the library.
 
 Exit status: 0 when every analytic case passes (or the command succeeded),
-1 when a check fails, 2 on bad input (one line on stderr naming file, field and
+1 when a check fails or is undecided, 2 on bad input (one line on stderr naming file, field and
 value; no traceback) or an output that cannot be written (one line naming it:
 a missing or read-only directory, a directory named as a file, a full disk),
 141 when the reader of stdout went away (``eqcheck ... | head``: the output was
@@ -146,7 +146,7 @@ def cmd_run(args) -> int:
 
             path = write_log(results, scenario=sc, log_dir=Path(args.log_dir), decimate=args.log_every)
             results = [r.with_log(str(path)) for r in results]
-        failed |= not all(r.passed for r in results)
+        failed |= not all(r.passed for r in results)  # a fail or an undecided case
         cases.extend(r.to_json() for r in results)
         tables.append(case_table(sc, results))
     if args.json:
@@ -211,7 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="check equilibrium of scenario cases (or of one pose: MODEL --q) in MuJoCo",
                        description="Apply analytic tau_eq (and any claimed torques) as constant actuator input, "
                                    "simulate headless, judge drift. Exit 0 if every analytic case passes, 1 if any "
-                                   "fails, 2 on bad input. One pose straight from a model file: "
+                                   "fails or is undecided, 2 on bad input. One pose straight from a model file: "
                                    "eqcheck run MODEL --q Q1,Q2,... [--load ...] [--payload ...].",
                        epilog=LOAD_CONVENTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     r.add_argument("scenario", nargs="*", metavar="SCENARIO|MODEL",

@@ -240,7 +240,8 @@ def _summary(e: Entry, vs: list[CaseView], heading: str, C, M, case_word: str = 
 def _sim_cell(v: CaseView) -> str:
     if v.drift is None:
         return "not simulated"
-    verdict = words.verdict(v.passed) if v.passed else f"**{words.verdict(v.passed)}**"
+    state = v.state or v.passed
+    verdict = words.verdict(state) if v.passed else f"**{words.verdict(state)}**"
     return f"{verdict}: drift {fdrift(v.drift, v.tolerance)} in {fg(v.horizon, 4)} s"
 
 
@@ -344,21 +345,25 @@ def _case_section(e: Entry, v: CaseView, r, figures: Figures, C, M, cid: CaseId)
     out.append("")
     # simulation
     if r.analytic is not None:
-        out += ["| run in MuJoCo | joint efforts | max drift (rad \\| m) | judged over | verdict |", "|---|---|---|---|---|"]
+        out += ["| run in MuJoCo | joint efforts | max drift (rad \\| m) | judged over | residual at t = 0 | verdict |",
+                "|---|---|---|---|---|---|"]
         runs = [("ours (tau_eq)", r.analytic)]
         if r.claimed is not None:
             runs.append((f"the {src}'s claim" if e.notes and e.notes.source else "the claim", r.claimed))
         pri = is_prismatic(r.arm)
         for label, run in runs:
             vd = run.verdict
-            verdict = words.verdict(vd.passed) + ("" if vd.passed else ": " + "; ".join(md.text(x) for x in vd.reasons))
+            verdict = words.verdict(vd.verdict) + ("" if vd.passed else ": " + "; ".join(
+                md.text(x) for x in vd.reasons + vd.advice))
             out.append(f"| {label} | {fvec(disp_tau(run.tau, pri, sc.length), d)} | "
                        f"{fdrift(vd.max_drift, v.tolerance)} | {fg(vd.horizon, 4)} s of {fg(v.duration, 4)} s | "
-                       f"{verdict} |")
+                       f"{fvec(disp_tau(vd.residual, pri, sc.length), 2)} ({vd.residual_text}) | {verdict} |")
         out.append("")
         res = ", ".join(f"{fg(x, 2)} {u}" for x, u in zip(v.resolution, v.tau_units))
+        worst = r.analytic.verdict.resolution_worst / (1.0 if all(pri) else sc.length)
         lines = [f"Tolerance {fg(v.tolerance, 3)} rad | m. Resolution (the smallest torque error on one joint this "
-                 f"run would catch): {res}."]
+                 f"run would catch): {res}; in the worst direction, any error vector of norm above {fg(worst, 2)} "
+                 f"is caught."]
         if v.horizon is not None and v.horizon < v.duration - 1e-12:
             lines.append(f"Horizon: {md.text(r.analytic.verdict.method)}.")
         lines.append(_stability_text(v))

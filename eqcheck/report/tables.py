@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from eqcheck.analysis.roundoff import relative_difference
 from eqcheck.analysis.singularity import analyse
 from eqcheck.models.arm import PRISMATIC, REVOLUTE
 from eqcheck.models.scenario import Scenario
@@ -133,9 +134,16 @@ def notes_lines(r) -> tuple[str | None, list[str]]:
     return ("switched off for the check: " + ", ".join(off) if off else None), rest
 
 
-def _rel(a, b) -> float:
-    a, b = np.asarray(a), np.asarray(b)
-    return float(np.max(np.abs(a - b)) / max(np.max(np.abs(a)), 1e-300)) if a.size else 0.0
+def _rel(r) -> float:
+    """How far the recursive method is from tau_eq, relative to the torque scale (`analysis.roundoff`)."""
+    return relative_difference(r.tau_eq, r.tau_recursive, r.tau_scale)
+
+
+def _display_norm(sc: Scenario, arm, value: float) -> tuple[float, str]:
+    """A norm of an SI torque vector in the table's torque unit (N*<length> when any joint is revolute)."""
+    if any(j.kind != PRISMATIC for j in arm.joints):
+        return value / sc.length, f"N*{sc.length_unit}"
+    return value, "N"
 
 
 # --------------------------------------------------------------------------------------
@@ -166,25 +174,33 @@ def case_table(sc: Scenario, results) -> str:
         v = r.analytic.verdict
         tu = tau_units(sc, arm)
         lines.append("")
-        lines.append(f"{words.verdict(r.passed)}  {r.case.name}   q = {fquantity(display_q(sc, arm, r.case.q), q_units(sc, arm))}"
+        lines.append(f"{words.verdict(v.verdict)}  {r.case.name}   q = {fquantity(display_q(sc, arm, r.case.q), q_units(sc, arm))}"
                      f"   {r.stability.kind}")
         lines += _case_head(sc, r, arm)
         lines.append(f"  tau_eq       {fquantity(display_tau(sc, arm, r.tau_eq), tu)}"
-                     f"   (recursive agrees to {fg(_rel(r.tau_eq, r.tau_recursive), 2)} rel.;"
-                     f" MuJoCo inverse dynamics differs by {fg(r.mujoco_difference, 2)} rel.)")
+                     f"   (recursive agrees to {fg(_rel(r), 2)} rel., MuJoCo inverse dynamics to "
+                     f"{fg(r.mujoco_difference, 2)} rel., relative to the torque scale)")
+        worst, wu = _display_norm(sc, arm, v.resolution_worst)
         lines.append(f"  drift        max {drift_text(sc, arm, r.analytic)} (tolerance "
                      f"{tolerance_text(sc, arm, r.case.tolerance)}) over {fg(v.horizon, 4)} s; resolution "
-                     f"{fquantity(display_tau(sc, arm, v.resolution), tu, 2)}")
+                     f"{fquantity(display_tau(sc, arm, v.resolution), tu, 2)}, worst direction {fg(worst, 2)} {wu}")
+        lines.append(f"  residual     {fquantity(display_tau(sc, arm, v.residual), tu, 2)} at t = 0: "
+                     f"{v.residual_text}")
         if v.horizon < r.case.duration - 1e-12:
             lines.append(f"               {v.method}")
         for reason in v.reasons:
             lines.append(f"  reason       {reason_text(sc, arm, r.analytic, reason, r.case.tolerance)}")
+        for advice in v.advice:
+            lines.append(f"  to decide    {advice}")
+        for warning in v.warnings:
+            lines.append(f"  warning      {warning}")
         if r.claimed is not None:
             c = r.claimed.verdict
             err = [a - b for a, b in zip(r.claimed.tau, r.tau_eq)]
             lines.append(f"  claimed      {fquantity(display_tau(sc, arm, r.claimed.tau), tu)} "
-                         f"{words.claim_in_mujoco(c.passed)}: off by {fquantity(display_tau(sc, arm, err), tu, 4)}; "
-                         f"max drift {drift_text(sc, arm, r.claimed)}")
+                         f"{words.claim_in_mujoco(c.verdict)}: off by {fquantity(display_tau(sc, arm, err), tu, 4)}; "
+                         f"max drift {drift_text(sc, arm, r.claimed)}; residual "
+                         f"{fquantity(display_tau(sc, arm, c.residual), tu, 3)}")
             for reason in c.reasons:
                 if reason.startswith("saturated"):
                     lines.append(f"               {reason_text(sc, arm, r.claimed, reason, r.case.tolerance)}")
@@ -192,7 +208,9 @@ def case_table(sc: Scenario, results) -> str:
             lines.append(f"  log          {r.log}")
     lines.append("")
     claimed = [r for r in results if r.claimed is not None]
-    lines.append(words.tally([r.passed for r in results], [r.claimed.passed for r in claimed]))
+    undecided = sum(r.analytic.verdict.verdict == "undecided" for r in results)
+    lines.append(words.tally([r.passed for r in results], [r.claimed.passed for r in claimed])
+                 + (f" ({undecided} undecided)" if undecided else ""))
     return "\n".join(lines)
 
 
@@ -210,7 +228,8 @@ def torque_table(sc: Scenario, results) -> str:
         lines.append(f"  tau_eq (Jacobian)   {fquantity(display_tau(sc, arm, r.tau_eq), tu)}")
         lines.append(f"  tau_eq (recursive)  {fquantity(display_tau(sc, arm, r.tau_recursive), tu)}")
         lines.append(f"  MuJoCo inverse      {fquantity(display_tau(sc, arm, r.tau_mujoco), tu)}"
-                     f"   (difference {fg(r.mujoco_difference, 2)} rel.)")
+                     f"   (differs by {fg(r.mujoco_difference, 2)} rel., the recursive method by "
+                     f"{fg(_rel(r), 2)} rel., relative to the torque scale)")
         if r.case.tau_claimed is not None:
             lines.append(f"  claimed             {fquantity(display_tau(sc, arm, r.case.tau_claimed), tu)}")
         for s in singularity_flags(r):

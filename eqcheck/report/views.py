@@ -161,6 +161,7 @@ class CaseView:
     mujoco_rel: float
     recursive_rel: float
     model: str
+    state: str | None = None  # 'pass' | 'fail' | 'undecided' (None: not simulated)
 
 
 def disp_tau(vals, prismatic, L):
@@ -292,7 +293,8 @@ def case_view(sc: Scenario, r, notes: Notes | None) -> CaseView:
         resolution=None if v is None else disp_tau(v.resolution, pri, L),
         growth=float(r.stability.growth_rate), stability=r.stability.kind, passed=bool(r.passed),
         claimed_passed=None if cl is None else bool(cl.passed), mujoco_rel=float(r.mujoco_difference),
-        recursive_rel=_rel(r.tau_eq, r.tau_recursive, r.tau_scale), model=display_path(case.model_path))
+        recursive_rel=_rel(r.tau_eq, r.tau_recursive, r.tau_scale), model=display_path(case.model_path),
+        state=None if v is None else v.verdict)
 
 
 def _rel(a, b, scale) -> float:

@@ -8,7 +8,7 @@ marker in every output.
 
 Findings:
 
-* the check of a case (the analytic tau_eq held in MuJoCo): `verdict` -> PASS | FAIL | not simulated
+* the check of a case (the analytic tau_eq held in MuJoCo): `verdict` -> PASS | FAIL | UNDECIDED | not simulated
 * a claimed torque applied as stated in MuJoCo: `claim_in_mujoco` -> holds / does NOT hold in MuJoCo
 * a claimed (printed, rounded) figure against tau_eq: `claim_to_digits` -> agrees / does NOT agree to its
   printed digits (the report's notes give the printed figures)
@@ -20,22 +20,32 @@ from __future__ import annotations
 
 __all__ = ["verdict", "claim_in_mujoco", "claim_to_digits", "tally", "stability"]
 
-PASS, FAIL, NOT_SIMULATED = "PASS", "FAIL", "not simulated"
+PASS, FAIL, UNDECIDED, NOT_SIMULATED = "PASS", "FAIL", "UNDECIDED", "not simulated"
+_STATES = {"pass": PASS, "fail": FAIL, "undecided": UNDECIDED}
 
 
-def verdict(passed: bool | None) -> str:
-    """The check of a case: 'PASS', 'FAIL', or 'not simulated' (None)."""
+def verdict(passed) -> str:
+    """The check of a case: 'PASS', 'FAIL', 'UNDECIDED', or 'not simulated' (None).
+
+    ``passed``: the verdict's state ('pass' | 'fail' | 'undecided') or, from older
+    callers and logs, a bool (True pass, False fail).
+    """
+    if isinstance(passed, str):
+        return _STATES[passed]
     return {True: PASS, False: FAIL, None: NOT_SIMULATED}[None if passed is None else bool(passed)]
 
 
-def claim_in_mujoco(passed: bool | None) -> str:
+def claim_in_mujoco(passed) -> str:
     """A claimed torque applied as stated, judged in MuJoCo like tau_eq (tolerance, horizon).
 
-    'holds in MuJoCo', 'does NOT hold in MuJoCo', or 'not simulated' (None).
+    'holds in MuJoCo', 'does NOT hold in MuJoCo', 'cannot be judged in MuJoCo here (undecided)',
+    or 'not simulated' (None). ``passed``: a state string or a bool, as for `verdict`.
     """
     if passed is None:
         return NOT_SIMULATED
-    return "holds in MuJoCo" if passed else "does NOT hold in MuJoCo"
+    if passed == "undecided":
+        return "cannot be judged in MuJoCo here (undecided)"
+    return "holds in MuJoCo" if passed in (True, "pass") else "does NOT hold in MuJoCo"
 
 
 def claim_to_digits(agrees: bool) -> str:
