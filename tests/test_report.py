@@ -308,3 +308,32 @@ def test_pictures_when_gl_is_available(tmp_path):
     assert xs.size > 50 and bx.size > 50
     assert xs.mean() > bx.mean() + 20  # the arrow points to +x, to the right of the upright rod
     assert ys.mean() < by.mean()  # at its top end
+
+
+def test_pictures_split_over_workers_by_model():
+    """Pose jobs go to at most 2 children, every model's jobs to one child (one compile, one renderer), balanced."""
+    from eqcheck.report.render import _split
+
+    jobs = [PoseJob(out=f"{m}{k}.png", model=m, q=(0.0,), gravity=True) for m, n in (("a", 6), ("b", 5), ("c", 1),
+                                                                                       ("d", 2)) for k in range(n)]
+    parts = _split(jobs, 2)
+    assert len(parts) == 2 and sorted(map(len, parts)) == [7, 7]
+    assert all(len({j.model for j in p} & {j.model for j in q}) == 0 for p in parts for q in parts if p is not q)
+    assert sorted(j.out for p in parts for j in p) == sorted(j.out for j in jobs)
+    assert len(_split(jobs[:3], 2)) == 1, "one model: one child"
+
+
+def test_drift_plots_in_a_forked_worker_are_the_plots(tmp_path):
+    """Half of the drift plots drawn in a forked worker: the same files, byte for byte, as drawn here."""
+    from eqcheck.models.scenario import load_scenario
+    from eqcheck.report.plots import drift_plot
+    from eqcheck.report.write import drift_plots
+    from eqcheck.sim.check import check_scenario, default_scenarios
+
+    results = check_scenario(load_scenario(default_scenarios()[0]))[:5]
+    todo = [(r, tmp_path / f"par{k}.png") for k, r in enumerate(results)]
+    got = drift_plots(todo, width=320, height=240)
+    assert [p.name for p in got] == [p.name for _, p in todo]
+    for k, r in enumerate(results):
+        serial = drift_plot(r, tmp_path / f"ser{k}.png", width=320, height=240)
+        assert serial.read_bytes() == got[k].read_bytes()

@@ -101,52 +101,110 @@ class RenderOutcome:
 
 
 def render_poses(jobs: list[PoseJob], *, width: int = 480, height: int = 360, backends=BACKENDS,
-                 timeout: float = 120.0) -> RenderOutcome:
-    """Render every job in a child process, trying each GL backend in turn. Never raises.
+                 timeout: float = 120.0, workers: int = 1) -> RenderOutcome:
+    """Render every job in child processes, trying each GL backend in turn. Never raises.
 
-    ``backends``: MUJOCO_GL values to try, in order (``()`` = rendering off).
+    ``backends``: MUJOCO_GL values to try, in order (``()`` = rendering off); ``workers``: child
+    processes rendering at once (see `start_render`).
+    """
+    return start_render(jobs, width=width, height=height, backends=backends, timeout=timeout, workers=workers)()
+
+
+def start_render(jobs: list[PoseJob], *, width: int = 480, height: int = 360, backends=BACKENDS,
+                 timeout: float = 120.0, workers: int = 2):
+    """Start rendering in the background; returns ``finish()`` -> `RenderOutcome` (waits). Never raises.
+
+    The jobs are split over up to ``workers`` child processes, the jobs of one model kept
+    together (each child compiles a model once and reuses one renderer and GL context for
+    all its pictures), the children balanced by their number of pictures. They start with
+    the first backend right away, so that the caller can work meanwhile (the report draws its
+    drift plots); ``finish`` waits for them, and renders again with the next backend what a
+    child could not (no GL context, a crash, a timeout).
     """
     outcome = RenderOutcome()
-    if not jobs:
-        return outcome
+    if not jobs or not backends:
+        return lambda: outcome
     try:
-        with tempfile.TemporaryDirectory(prefix="eqcheck-render-") as tmp:
-            job_file = Path(tmp) / "jobs.json"
-            job_file.write_text(json.dumps({"width": int(width), "height": int(height),
-                                            "jobs": [asdict(j) for j in jobs]}))
-            for backend in backends:
-                res, why = _run_child(job_file, backend, timeout)
-                if res is None:
-                    outcome.attempts.append(f"{backend}: {why}")
-                    continue
-                outcome.backend = backend
-                outcome.renderer = res.get("renderer", "")
-                outcome.written = [o for o in res.get("written", []) if Path(o).is_file()]
-                outcome.failed = dict(res.get("failed", {}))
-                return outcome
+        tmp = tempfile.TemporaryDirectory(prefix="eqcheck-render-")
+        files = []
+        for k, part in enumerate(_split(jobs, max(1, int(workers)))):
+            f = Path(tmp.name) / f"jobs{k}.json"
+            f.write_text(json.dumps({"width": int(width), "height": int(height), "jobs": [asdict(j) for j in part]}))
+            files.append(f)
+        started = [(f, _start_child(f, backends[0])) for f in files]
     except Exception as e:  # never crash the report
         outcome.attempts.append(f"renderer setup failed: {_one_line(e)}")
-    return outcome
+        return lambda: outcome
+
+    def finish() -> RenderOutcome:
+        try:
+            renderers, tried = [], []
+            for f, child in started:
+                res, why = _finish_child(child, timeout)
+                used = backends[0]
+                for backend in backends[1:] if res is None else ():
+                    tried.append(f"{used}: {why}")
+                    used = backend
+                    res, why = _finish_child(_start_child(f, backend), timeout)
+                    if res is not None:
+                        break
+                if res is None:
+                    tried.append(f"{used}: {why}")
+                    continue
+                outcome.backend = outcome.backend or used
+                renderers.append(res.get("renderer", ""))
+                outcome.written += [o for o in res.get("written", []) if Path(o).is_file()]
+                outcome.failed.update(res.get("failed", {}))
+            outcome.renderer = next((r for r in renderers if r), "")
+            outcome.attempts = list(dict.fromkeys(tried))
+        except Exception as e:  # never crash the report
+            outcome.attempts.append(f"renderer failed: {_one_line(e)}")
+        finally:
+            tmp.cleanup()
+        return outcome
+
+    return finish
 
 
-def _run_child(job_file: Path, backend: str, timeout: float):
+def _split(jobs: list[PoseJob], n: int) -> list[list[PoseJob]]:
+    """The jobs in at most ``n`` parts, whole models, the largest models first onto the smallest part."""
+    by_model: dict[str, list[PoseJob]] = {}
+    for j in jobs:
+        by_model.setdefault(j.model, []).append(j)
+    parts: list[list[PoseJob]] = [[] for _ in range(min(n, len(by_model)))]
+    for group in sorted(by_model.values(), key=len, reverse=True):
+        min(parts, key=len).extend(group)
+    return [p for p in parts if p]
+
+
+def _start_child(job_file: Path, backend: str):
     env = dict(os.environ)
     env["MUJOCO_GL"] = backend
     if backend in ("egl", "osmesa"):
         env["PYOPENGL_PLATFORM"] = backend
     env.setdefault("MPLBACKEND", "Agg")
     try:
-        p = subprocess.run([sys.executable, "-P", "-m", "eqcheck.report.render", str(job_file)], env=env,
-                           cwd=str(job_file.parent),
-                           capture_output=True, text=True, timeout=timeout)
-    except subprocess.TimeoutExpired:
-        return None, f"timed out after {timeout:g} s"
+        return subprocess.Popen([sys.executable, "-P", "-m", "eqcheck.report.render", str(job_file)], env=env,
+                                cwd=str(job_file.parent), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
     except OSError as e:
-        return None, _one_line(e)
-    last = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
-    if p.returncode != 0 or not last:
-        err = [ln for ln in (p.stderr or "").splitlines() if ln.strip()]
-        why = err[-1].strip() if err else f"exit status {p.returncode}"
+        return _one_line(e)
+
+
+def _finish_child(child, timeout: float):
+    """(result dict, "") of a child started by `_start_child`, or (None, why)."""
+    if isinstance(child, str):
+        return None, child
+    try:
+        out, err = child.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        child.kill()
+        child.communicate()
+        return None, f"timed out after {timeout:g} s"
+    last = [ln for ln in out.splitlines() if ln.startswith("{")]
+    if child.returncode != 0 or not last:
+        lines = [ln for ln in (err or "").splitlines() if ln.strip()]
+        why = lines[-1].strip() if lines else f"exit status {child.returncode}"
         return None, why[:200]
     try:
         return json.loads(last[-1]), ""

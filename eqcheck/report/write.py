@@ -79,6 +79,49 @@ class ReportOutput:
     json: Path | None = None
 
 
+_PLOTS: list = []  # (result, path) of the drift plots a forked worker draws (inherited, never pickled)
+
+
+def _plot_in_worker(k: int) -> str:
+    r, out = _PLOTS[k]
+    return str(drift_plot(r, out, width=_PLOTS[-1][0], height=_PLOTS[-1][1]))
+
+
+def drift_plots(todo, *, width: int, height: int, done=None) -> list[Path]:
+    """`drift_plot` of every (result, path) of ``todo``, in order; the second half in a forked worker process
+    (it inherits the results: nothing is copied or pickled) while this process draws the first half."""
+    import multiprocessing
+
+    half = len(todo) // 2
+    if half < 2 or "fork" not in multiprocessing.get_all_start_methods():
+        out = []
+        for r, p in todo:
+            out.append(drift_plot(r, p, width=width, height=height))
+            if done:
+                done(f"drift plot {r.case.name}")
+        return out
+    from concurrent.futures import ProcessPoolExecutor
+
+    import matplotlib.figure  # noqa: F401 - imported once, before the fork, for both processes
+
+    _PLOTS[:] = [*todo, (width, height)]
+    try:
+        with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as pool:
+            theirs = [pool.submit(_plot_in_worker, k) for k in range(half, len(todo))]
+            out = []
+            for r, p in todo[:half]:
+                out.append(drift_plot(r, p, width=width, height=height))
+                if done:
+                    done(f"drift plot {r.case.name}")
+            for (r, _), f in zip(todo[half:], theirs):
+                out.append(Path(f.result()))
+                if done:
+                    done(f"drift plot {r.case.name}")
+        return out
+    finally:
+        _PLOTS.clear()
+
+
 def write_report(entries: list[Entry], out_dir, *, name: str = "report.md", render: bool = True, plots: bool = True,
                  backends=None, width: int = 480, height: int = 360, command: str = "", json_path=None,
                  title: str | None = None, versions: str = "", progress=None) -> ReportOutput:
@@ -107,22 +150,24 @@ def write_report(entries: list[Entry], out_dir, *, name: str = "report.md", rend
         stage = stage.resolve()  # absolute: the pose renderer runs in a child process in a directory of its own
         figures = Figures()
         staged = []
-        if plots:
-            for e, ids in zip(entries, case_ids(entries)):
-                for r in e.results:
-                    if r.analytic is None:
-                        continue
-                    key = ids[r.case.name].key
-                    p = drift_plot(r, stage / IMG_DIR / f"{key}-drift.png", width=width, height=height)
+        jobs, rel = pose_jobs(entries, stage)
+        # the pictures render in child processes (one per half of the models) while the drift plots are drawn
+        # here and in a forked worker: every core draws
+        finish = rmod.start_render(jobs, width=width, height=height,
+                                   backends=(rmod.BACKENDS if backends is None else tuple(backends)) if render else ())
+        try:
+            if plots:
+                todo, keys = [], []
+                for e, ids in zip(entries, case_ids(entries)):
+                    for r in e.results:
+                        if r.analytic is not None:
+                            keys.append(ids[r.case.name].key)
+                            todo.append((r, stage / IMG_DIR / f"{keys[-1]}-drift.png"))
+                for key, p in zip(keys, drift_plots(todo, width=width, height=height, done=done)):
                     figures.drift[key] = f"{IMG_DIR}/{p.name}"
                     staged.append(p)
-                    done(f"drift plot {r.case.name}")
-        jobs, rel = pose_jobs(entries, stage)
-        if render:
-            outcome = rmod.render_poses(jobs, width=width, height=height,
-                                        backends=rmod.BACKENDS if backends is None else tuple(backends))
-        else:
-            outcome = rmod.RenderOutcome()
+        finally:
+            outcome = finish()  # also when a plot failed: no child is left behind
         done("pictures")
         for job in jobs:
             key = next(k for k, v in rel.items() if stage / v == Path(job.out))
