@@ -115,23 +115,40 @@ def make_output_dir(path) -> Path:
 @contextlib.contextmanager
 def _signals_deferred():
     """SIGINT and SIGTERM held back during a cleanup (a second Ctrl-C must not cut it short); they are
-    delivered when it ends. Only in the main thread of a system that can block signals."""
+    delivered when it ends. Only in the main thread (where Python runs signal handlers).
+
+    The Python-level handlers are swapped for one that notes the signal: a mask on the main thread
+    alone would not do, since the OS delivers a process signal to any thread that does not block it
+    (the check's worker threads) and Python then runs the handler in the main thread all the same.
+    """
     import signal
     import threading
 
-    held = {signal.SIGINT, getattr(signal, "SIGTERM", signal.SIGINT)}
-    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
-    try:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
-    except (OSError, ValueError):
-        yield
-        return
+    pending: list[int] = []
+
+    def note(signum, frame):
+        pending.append(signum)
+
+    old = {}
+    for sig in {signal.SIGINT, getattr(signal, "SIGTERM", signal.SIGINT)}:
+        handler = signal.getsignal(sig)
+        if handler is None:  # installed outside Python: it could not be put back
+            continue
+        try:
+            signal.signal(sig, note)
+        except (OSError, ValueError):
+            continue
+        old[sig] = handler
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        for sig in dict.fromkeys(pending):
+            signal.raise_signal(sig)  # delivered now, to the handler it was meant for
 
 
 def _discard(file, tmp) -> None:
