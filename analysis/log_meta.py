@@ -40,13 +40,22 @@ def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def _number(meta: dict, key: str, *, null=False, positive=False, nonnegative=False, required=True):
+_ABSENT = object()
+
+
+def _value(meta: dict, key: str, *, required: bool, null: bool):
+    """``meta[key]``, or `_ABSENT` when it may be left out (missing and not required, or null and allowed)."""
     if key not in meta:
         if required:
             raise Violation(key, "missing")
-        return None
+        return _ABSENT
     v = meta[key]
-    if v is None and null:
+    return _ABSENT if v is None and null else v
+
+
+def _number(meta: dict, key: str, *, null=False, positive=False, nonnegative=False, required=True):
+    v = _value(meta, key, required=required, null=null)
+    if v is _ABSENT:
         return None
     if not _is_number(v):
         raise Violation(key, f"must be a number, got {fmt(v)}")
@@ -64,12 +73,8 @@ def _number(meta: dict, key: str, *, null=False, positive=False, nonnegative=Fal
 
 
 def _integer(meta: dict, key: str, *, least: int = 0, required=True, null=False):
-    if key not in meta:
-        if required:
-            raise Violation(key, "missing")
-        return None
-    v = meta[key]
-    if v is None and null:
+    v = _value(meta, key, required=required, null=null)
+    if v is _ABSENT:
         return None
     if not isinstance(v, int) or isinstance(v, bool) or v < least:
         raise Violation(key, f"must be an integer >= {least}, got {fmt(v)}")
@@ -77,12 +82,8 @@ def _integer(meta: dict, key: str, *, least: int = 0, required=True, null=False)
 
 
 def _string(meta: dict, key: str, *, null=True, required=False):
-    if key not in meta:
-        if required:
-            raise Violation(key, "missing")
-        return None
-    v = meta[key]
-    if v is None and null:
+    v = _value(meta, key, required=required, null=null)
+    if v is _ABSENT:
         return None
     if not isinstance(v, str):
         raise Violation(key, f"must be a string, got {fmt(v)}")
@@ -102,12 +103,8 @@ def _strings(meta: dict, key: str, *, n: int | None = None, required=True) -> li
 
 def _vector(meta: dict, key: str, n: int, *, null_entries=False, null=False, required=True, empty=False):
     """A list of ``n`` numbers (``null`` entries allowed when the writer may write them), as a float array."""
-    if key not in meta:
-        if required:
-            raise Violation(key, "missing")
-        return None
-    v = meta[key]
-    if v is None and null:
+    v = _value(meta, key, required=required, null=null)
+    if v is _ABSENT:
         return None
     if empty and v == []:
         return np.zeros(0)
