@@ -37,7 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
-from eqcheck.analysis.linear import classify
+from eqcheck.analysis.linear import classify, integrator_key, linear_response, step_matrices
+from eqcheck.analysis.linear import discrete_response  # noqa: F401  (re-exported: the one implementation)
+from eqcheck.analysis.resolution import NONLINEAR, horizons
 from eqcheck.analysis.log_meta import Violation, bad_input, check_case_meta, check_message, check_run_meta
 from eqcheck.models.errors import InputError, fmt
 
@@ -190,6 +192,12 @@ class CaseLog:
     @property
     def tau_scale(self) -> np.ndarray:
         return np.asarray(self.meta["tau_scale"], float)
+
+    @property
+    def tau_floor(self) -> np.ndarray:
+        """Per joint, the round-off torque error the verdict allowed (N m | N); older logs: 100 eps x scale."""
+        f = self.meta.get("tau_floor")
+        return np.asarray(f, float) if f else ROUNDOFF * EPS * np.maximum(self.tau_scale, 1e-300)
 
     @property
     def tolerance(self) -> float:
@@ -576,48 +584,9 @@ def stability(M, K) -> StabilityResult:
 
 
 def _step_matrices(M, K, h: float, integrator: str):
-    """One step of the integrator on the linear model: s' = Phi s + Gamma dtau, s = [dq; dqdot]."""
-    nq = M.shape[0]
-    Minv = np.linalg.inv(M)
-    A = np.zeros((2 * nq, 2 * nq))
-    A[:nq, nq:] = np.eye(nq)
-    A[nq:, :nq] = -Minv @ K
-    B = np.vstack([np.zeros((nq, nq)), Minv])
-    if integrator.upper() == "RK4":
-        hA = h * A
-        I = np.eye(2 * nq)
-        hA2 = hA @ hA
-        hA3 = hA2 @ hA
-        Phi = I + hA + hA2 / 2 + hA3 / 6 + hA3 @ hA / 24
-        Gam = h * (I + hA / 2 + hA2 / 6 + hA3 / 24) @ B
-        return Phi, Gam
-    # Euler, implicit, implicitfast: without damping all are semi-implicit Euler
-    # (v' = v + h a(x); x' = x + h v')
-    MK = Minv @ K
-    Phi = np.block([[np.eye(nq) - h * h * MK, h * np.eye(nq)], [-h * MK, np.eye(nq)]])
-    Gam = np.vstack([h * h * Minv, h * Minv])
-    return Phi, Gam
-
-
-def discrete_response(M, K, h: float, nstep: int, integrator: str = "Euler") -> np.ndarray:
-    """G (nstep+1 x nq x nq) with dq(k h) = G[k] dtau, from rest, for the simulator's integrator.
-
-    The linear model M ddq + K dq = dtau stepped exactly as MuJoCo steps it
-    (semi-implicit Euler, or RK4), so that the estimate from a few steps is not
-    biased by the time discretisation (Euler's first step is h^2 M^-1 dtau, not
-    h^2/2 M^-1 dtau).
-    """
-    M = np.asarray(M, float)
-    K = np.asarray(K, float)
-    nq = M.shape[0]
-    Phi, Gam = _step_matrices(M, K, h, integrator)
-    out = np.zeros((nstep + 1, nq, nq))
-    S = np.zeros((2 * nq, nq))
-    with np.errstate(over="ignore", invalid="ignore"):  # an unstable pose may outgrow float64: inf is the answer
-        for k in range(1, nstep + 1):
-            S = Phi @ S + Gam
-            out[k] = S[:nq]
-    return out
+    """One step of the integrator on the linear model (`analysis.linear.step_matrices` of one case)."""
+    Phi, Gam = step_matrices(np.asarray(M, float)[None], np.asarray(K, float)[None], h, integrator_key(integrator))
+    return Phi[0], Gam[0]
 
 
 def discrete_response_at(M, K, h: float, steps, integrator: str = "Euler") -> np.ndarray:
@@ -744,12 +713,13 @@ def residual_torque(case: CaseLog, run: str = "analytic", *, method: str = "line
 
 
 def roundoff_drift(case: CaseLog) -> float:
-    """The drift (rad|m) a round-off torque error (ROUNDOFF x eps x torque scale) would cause by the end."""
+    """The drift (rad|m) a round-off torque error (the stored floor, or ROUNDOFF x eps x torque scale) would
+    cause by the end."""
     nstep = int(round(case.duration / case.timestep))
     if case.nq == 0 or nstep <= 0:
         return 0.0
     G = discrete_response_at(case.M, case.K_simulated, case.timestep, [nstep], case.integrator)[-1]
-    floor = ROUNDOFF * EPS * np.maximum(case.tau_scale, 1e-300)
+    floor = case.tau_floor
     with np.errstate(all="ignore"):
         out = float(np.max(np.abs(G) @ floor))
     return out if math.isfinite(out) else math.inf
@@ -807,8 +777,14 @@ def summarize_case(case: CaseLog) -> dict:
         "q0": case.q0,
         "passed": case.passed,
         "verdict": case.verdict,
+        "state": case.verdict.get("verdict", {True: "pass", False: "fail"}.get(case.passed)),
         "horizon": case.horizon,
         "resolution": case.resolution,
+        "resolution_worst": case.verdict.get("resolution_worst"),
+        "residual": case.verdict.get("residual"),
+        "residual_floor": case.verdict.get("residual_floor"),
+        "residual_text": case.verdict.get("residual_text"),
+        "recomputed": recompute_verdict_figures(case),
         "tau_eq": case.tau_eq,
         "tau_claimed": case.tau_claimed,
         "claimed_error": None if case.tau_claimed is None else case.tau_claimed - case.tau_eq,
@@ -832,7 +808,11 @@ def summarize_case(case: CaseLog) -> dict:
         est = residual_torque(case, label)
         early = residual_torque(case, label, method="early")
         entry = {
+            "verdict": rv.get("verdict", {True: "pass", False: "fail"}.get(rv.get("passed"))),
             "passed": rv.get("passed"),
+            "residual": rv.get("residual"),
+            "residual_text": rv.get("residual_text"),
+            "residual_from_log": residual_from_log(case, label),
             "tau": r.tau,
             "steps_logged": len(r.step),
             "steps_simulated": r.meta.get("nt"),
@@ -859,6 +839,57 @@ def summarize_case(case: CaseLog) -> dict:
             entry["residual_below_resolution"] = below
         out["runs"][label] = entry
     return jsonable(out)
+
+
+def residual_from_log(case: CaseLog, run: str = "analytic") -> dict:
+    """The t = 0 residual (N m | N per joint) recovered from the logged velocity of step 1, against the stored one.
+
+    One step from rest the integrator's velocity is Gamma_v r0 (`analysis.linear.step_matrices`; h M^-1 r0 for
+    Euler), r0 the generalised force imbalance MuJoCo saw: it is recovered by solving for it. ``agrees``: within
+    1e-6 of the stored residual's size, or of the round-off floor (None when step 1 was not logged).
+    """
+    r = case.runs.get(run)
+    stored = r.verdict.get("residual") if r is not None else None
+    if r is None or case.nq == 0 or 1 not in r.step.tolist():
+        return {"tau": None, "agrees": None, "note": "step 1 not logged"}
+    v1 = r.qdot[r.step.tolist().index(1)]
+    _, Gam = _step_matrices(case.M, case.K_simulated, case.timestep, case.integrator)
+    r0 = np.linalg.solve(Gam[case.nq:], v1)
+    agrees = None
+    if stored is not None and len(stored) == case.nq and None not in stored:
+        s = np.asarray(stored, float)
+        agrees = bool(np.all(np.abs(r0 - s) <= 1e-6 * np.max(np.abs(s)) + 1e-3 * case.tau_floor))
+    return {"tau": r0, "agrees": agrees, "note": ""}
+
+
+RECOMPUTE_LIMIT = 4_000_000  # entries of G (steps x nq^2) a log reader recomputes the verdict's figures for
+
+
+def recompute_verdict_figures(case: CaseLog) -> dict:
+    """The horizon and the resolutions recomputed from the stored M, K_simulated, round-off floor, tolerance,
+    timestep and integrator (`analysis.linear`, `analysis.resolution`: the same arithmetic as the check), and
+    whether they agree with the stored verdict (relative 1e-6)."""
+    nstep = int(round(case.duration / case.timestep))
+    if case.nq == 0 or nstep <= 0 or not case.verdict:
+        return {"agrees": None}
+    if nstep * case.nq * case.nq > RECOMPUTE_LIMIT:
+        return {"agrees": None, "note": f"not recomputed: {nstep} steps (G on every step would be too large)"}
+    resp = linear_response(case.M, case.K_simulated, timestep=case.timestep, nstep=nstep,
+                           integrator=integrator_key(case.integrator))
+    (h,) = horizons(resp.G[None], resp.time, tolerances=[case.tolerance], floors=case.tau_floor[None],
+                    phases=[resp.phase])
+    grow = 1.0 + NONLINEAR * float(case.meta.get("linear_size", case.tolerance))
+    res, worst = h.resolution * grow, h.resolution_worst * grow
+
+    def close(a, b):
+        a, b = np.asarray(a, float), np.asarray(_floats(np.atleast_1d(b)), float)
+        return bool(a.shape == b.shape and np.all((a == b) | (np.abs(a - b) <= 1e-6 * np.abs(b))))
+
+    stored = case.verdict
+    agrees = (abs(h.seconds - (stored.get("horizon") or 0.0)) <= 0.5 * case.timestep and close(res, stored.get("resolution", []))
+              and ("resolution_worst" not in stored or close([worst], [stored["resolution_worst"]])))
+    return {"horizon": h.seconds, "resolution": res, "resolution_worst": worst, "agrees": agrees,
+            "integrator_represents_dynamics": resp.fidelity.represented}
 
 
 def summarize(log: Log) -> dict:

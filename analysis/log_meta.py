@@ -163,9 +163,16 @@ def _verdict(v, n: int, key: str) -> None:
         _string(v, "method")
         if "reasons" in v:
             _strings(v, "reasons")
-        for k in ("resolution", "final_drift", "implied_error"):
+        for k in ("resolution", "final_drift", "implied_error", "residual", "residual_floor"):
             if k in v:
                 _vector(v, k, n, null_entries=True, empty=True)
+        if "verdict" in v:  # issue 12: pass | fail | undecided, and passed exactly for pass
+            if v["verdict"] not in ("pass", "fail", "undecided"):
+                raise Violation("verdict", f"must be 'pass', 'fail' or 'undecided', got {fmt(v['verdict'])}")
+            if "passed" in v and v["passed"] is not None and v["passed"] != (v["verdict"] == "pass"):
+                raise Violation("passed", f"must be {v['verdict'] == 'pass'} for verdict {v['verdict']!r}, "
+                                f"got {fmt(v['passed'])}")
+        _number(v, "resolution_worst", null=True, nonnegative=True, required=False)
     except Violation as e:
         raise Violation(f"{key}.{e.field}", e.message) from None
 
@@ -228,6 +235,11 @@ def check_case_meta(meta) -> dict:
     h = _number(meta, "timestep", positive=True)
     duration = _number(meta, "duration", positive=True)
     _number(meta, "tolerance", positive=True)
+    if "tau_floor" in meta:  # issue 12: the round-off floor the verdict allowed, and the tolerance's linear size
+        floor = _vector(meta, "tau_floor", n)
+        if np.any(floor < 0):
+            raise Violation("tau_floor", f"must not be negative, got {fmt(meta['tau_floor'])}")
+    _number(meta, "linear_size", positive=True, required=False)
     if h < MIN_TIMESTEP or not duration / h <= MAX_STEPS:
         raise Violation("duration", f"{fmt(meta['duration'])} s at timestep {fmt(meta['timestep'])} s is not a check "
                                f"(at most {MAX_STEPS:,} steps of at least {MIN_TIMESTEP:g} s)")

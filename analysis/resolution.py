@@ -31,10 +31,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FLOOR_SHARE", "MIN_STEPS", "Horizon", "horizons", "sampled_steps", "planar_radii", "reach_radius",
+__all__ = ["FLOOR_SHARE", "NONLINEAR", "MIN_STEPS", "Horizon", "horizons", "sampled_steps", "planar_radii", "reach_radius",
            "worst_resolution"]
 
 FLOOR_SHARE = 0.1  # round-off may use at most this share of the tolerance
+# The linear model's relative error grows with the drift amplitude d (rad, or m over the arm's reach): measured on
+# the 2R arm (hanging/inverted, stable and seed-like poses; the error that just reaches the tolerance in MuJoCo
+# against the linear resolution, per joint and sign) 0.0003 at d = 1e-3, 0.003 at 1e-2, 0.031 at 0.1, 0.11 at 0.3,
+# 0.26 at 1 rad: at most 0.36 d. The verdict takes NONLINEAR = 0.4 d: its resolutions are enlarged by this share.
+NONLINEAR = 0.4
 MIN_STEPS = 10  # fewer judged steps than this cannot resolve anything
 
 

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from eqcheck.analysis.linear import Response
-from eqcheck.analysis.resolution import FLOOR_SHARE, MIN_STEPS, Horizon
+from eqcheck.analysis.resolution import FLOOR_SHARE, MIN_STEPS, NONLINEAR, Horizon
 
 __all__ = ["PASS", "FAIL", "UNDECIDED", "Verdict", "judge", "horizon_method", "residual_text", "LINEAR_DRIFT",
            "NONLINEAR", "LINEAR_WARN", "LINEAR_LIMIT", "USEFUL_SHARE", "implied_torque_error"]
@@ -38,11 +38,7 @@ __all__ = ["PASS", "FAIL", "UNDECIDED", "Verdict", "judge", "horizon_method", "r
 PASS, FAIL, UNDECIDED = "pass", "fail", "undecided"
 USEFUL_SHARE = 0.1  # a horizon that cannot catch an error of this share of the torque scale resolves nothing useful
 LINEAR_DRIFT = 1e-3  # rad | m: the implied error is fitted while |drift| stays below this
-# The linear model's relative error grows with the drift amplitude d (rad, or m over the arm's reach): measured on
-# the 2R arm (hanging/inverted, stable and seed-like poses; the error that just reaches the tolerance in MuJoCo
-# against the linear resolution, per joint and sign) 0.0003 at d = 1e-3, 0.003 at 1e-2, 0.031 at 0.1, 0.11 at 0.3,
-# 0.26 at 1 rad: at most 0.36 d. The verdict takes NONLINEAR = 0.4 d: its resolutions are enlarged by this share.
-NONLINEAR = 0.4
+# NONLINEAR (`analysis.resolution`, measured): the linear model's error is NONLINEAR x the drift amplitude
 LINEAR_WARN = 0.01  # warn when the resolution is uncertain by more than 1 % ...
 LINEAR_LIMIT = 0.1  # ... and call the case undecided beyond 10 %: the linear model no longer holds
 

@@ -252,7 +252,8 @@ def test_discrete_response_at_equals_the_stepped_one():
         K = rng.normal(size=(3, 3))
         G = discrete_response(M, K + K.T, 1e-3, 2000, integrator)
         consecutive = discrete_response_at(M, K + K.T, 1e-3, np.arange(60), integrator)
-        assert np.array_equal(consecutive, G[:60])  # the same arithmetic step by step
+        # step by step it is the stepped model (which propagates in blocks of sqrt(n) steps: equal to round-off)
+        np.testing.assert_allclose(consecutive, G[:60], rtol=1e-12, atol=1e-15 * np.max(np.abs(G[:60])))
         steps = np.sort(rng.choice(2001, 30, replace=False))
         np.testing.assert_allclose(discrete_response_at(M, K + K.T, 1e-3, steps, integrator), G[steps],
                                    rtol=1e-10, atol=1e-12 * np.max(np.abs(G)))

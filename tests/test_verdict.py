@@ -355,3 +355,51 @@ def test_8_relative_figures_use_the_torque_scale(tmp_path):
     # negative control: a real 1e-3 N m disagreement is reported as such
     assert relative_difference([1.0, 0], [1.001, 0], [2.0, 1.0]) == pytest.approx(5e-4)
     assert r.to_json()["mujoco_difference"] < 1e-12
+
+
+# -- the same figures from a log ---------------------------------------------------------------------------------------
+def test_inspect_shows_and_revalidates_the_verdict_figures_from_a_log(tmp_path):
+    from eqcheck.analysis.drift_log import load_log, recompute_verdict_figures, residual_from_log, summarize_case
+    from eqcheck.cli.logs import format_inspect
+    from eqcheck.sim.mcap_log import write_log
+
+    (tmp_path / "rr.toml").write_text(FREE)
+    path = tmp_path / "sc.toml"
+    path.write_text(textwrap.dedent(POSES.replace("q = [30, -60]", "q = [30, -60]\ntau_claimed = [1.8, 0.3]")
+                                    + "[[case]]" + STABLE.split("[[case]]")[1].replace("hanging", "coarse")
+                                    .replace("q = [-80, -20]", "q = [-80, -20]\ntimestep = 0.5\nduration = 20.0")))
+    sc = load_scenario(path)
+    from eqcheck.sim.check import check_scenario
+
+    results = check_scenario(sc)
+    assert [r.analytic.verdict.verdict for r in results] == ["pass", "pass", "pass", "undecided"]
+    log = load_log(write_log(results, scenario=sc, log_dir=tmp_path / "logs"))
+    for r in results:
+        case = log[r.case.name]
+        s = summarize_case(case)
+        v = r.analytic.verdict
+        assert s["state"] == v.verdict and s["resolution_worst"] == v.resolution_worst
+        assert s["residual"] == list(v.residual)
+        assert s["recomputed"]["agrees"] is True, (r.case.name, s["recomputed"])
+        for label, run in (("analytic", r.analytic), ("claimed", r.claimed)):
+            if run is None:
+                continue
+            entry = s["runs"][label]
+            assert entry["verdict"] == run.verdict.verdict
+            assert entry["residual_from_log"]["agrees"] is True, (r.case.name, label, entry["residual_from_log"])
+        if r.claimed is not None:  # the claimed run's residual, recovered from the log's first step, is its error
+            np.testing.assert_allclose(residual_from_log(case, "claimed")["tau"],
+                                       np.asarray(r.claimed.tau) - r.tau_eq, rtol=1e-6)
+        # negative controls: a log whose stored figures were changed does not agree
+        bad = dict(case.meta, verdict=dict(case.meta["verdict"], resolution_worst=2 * v.resolution_worst))
+        assert recompute_verdict_figures(dataclasses.replace(case, meta=bad))["agrees"] is False
+        runs = dict(case.meta["runs"])
+        runs["analytic"] = dict(runs["analytic"], verdict=dict(runs["analytic"]["verdict"],
+                                                               residual=[x + 1e-6 for x in v.residual]))
+        an = dataclasses.replace(case.runs["analytic"], meta=runs["analytic"])
+        assert residual_from_log(dataclasses.replace(case, runs=dict(case.runs, analytic=an)))["agrees"] is False
+    from eqcheck.analysis.drift_log import summarize
+
+    text = format_inspect(log, summarize(log))
+    assert "case coarse: UNDECIDED" in text and "to decide" in text and "worst direction" in text
+    assert "the logged first step gives the same" in text

@@ -73,7 +73,7 @@ def format_inspect(log, summary: dict) -> str:
     for c in summary["cases"]:
         types = c["joint_types"]
         qu, tu, tol_unit = _si_units(types)
-        verdict = words.verdict(c["passed"])
+        verdict = words.verdict(c.get("state") or c["passed"])
         lines.append("")
         lines.append(f"case {c['name']}: {verdict}   model {Path(c['model'] or '?').name} (sha256 "
                      f"{(c['model_sha256'] or '')[:12]}...), {c['integrator']}, timestep {c['timestep']:.4g} s, "
@@ -83,10 +83,20 @@ def format_inspect(log, summary: dict) -> str:
         lines.append(f"  tau_eq        {fquantity(c['tau_eq'], tu)}  (analytic)")
         if c["tau_claimed"] is not None:
             cl = c["runs"].get("claimed", {})
-            holds = words.claim_in_mujoco(cl.get("passed"))
+            holds = words.claim_in_mujoco(cl.get("verdict") or cl.get("passed"))
             lines.append(f"  tau claimed   {fquantity(c['tau_claimed'], tu)}  off by {fquantity(c['claimed_error'], tu, 4)}: {holds}")
         lines.append(f"  resolution    {fquantity(c['resolution'], tu, 2)}  (smallest torque error per joint that this "
                      "horizon and tolerance would catch)")
+        if c.get("resolution_worst") is not None:
+            lines.append(f"                worst direction {fg(c['resolution_worst'], 2)} (SI norm): any torque error "
+                         "vector of larger norm is caught")
+        rc = c.get("recomputed") or {}
+        if rc.get("agrees") is not None:
+            lines.append("                " + ("recomputed from the stored M, K_simulated, round-off floor and "
+                                            "integrator: horizon and resolutions agree" if rc["agrees"] else
+                                            f"recomputed from the stored model they DISAGREE: horizon "
+                                            f"{fg(rc['horizon'], 4)} s, resolution {fquantity(rc['resolution'], tu, 2)}, "
+                                            f"worst direction {fg(rc['resolution_worst'], 2)}"))
         v = c["verdict"] or {}
         if c["horizon"] is not None:
             lines.append(f"  horizon       {c['horizon']:.4g} s of {c['duration']:.4g} s: {v.get('method', '')}")
@@ -105,12 +115,21 @@ def format_inspect(log, summary: dict) -> str:
         lines.append("                " + _wrap(st["explanation"], 16))
         for reason in v.get("reasons", []):
             lines.append(f"  reason        {reason}")
+        for advice in v.get("advice", []):
+            lines.append(f"  to decide     {advice}")
+        for warning in v.get("warnings", []):
+            lines.append(f"  warning       {warning}")
         for label, r in c["runs"].items():
             lines.append(f"  {label} run  {r['steps_logged']} of {r['steps_simulated']} steps logged, tau "
                          f"{fquantity(r['tau'], tu)}")
             lines.append(f"    max drift   {fquantity(r['max_drift_per_joint'], qu, 3)} within the judged horizon, "
                          f"{fquantity(r['max_drift_per_joint_full_run'], qu, 3)} over the whole run")
             lines.append(f"    final drift {fquantity(r['final_drift'], qu, 3)} at t = {fg(r['final_time'])} s")
+            if r.get("residual") is not None:
+                rl = r.get("residual_from_log") or {}
+                check = {True: "; the logged first step gives the same", False: "; the logged first step DISAGREES: "
+                         + fquantity(rl.get("tau"), tu, 3), None: ""}[rl.get("agrees")]
+                lines.append(f"    at t = 0    residual {fquantity(r['residual'], tu, 3)}: {r.get('residual_text')}{check}")
             res = r["residual_torque"]
             early = r["residual_torque_early"]
             text = (f"    residual    {fquantity(res['tau'], tu, 5)} estimated from the drift (linear model "

@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 from eqcheck.analysis import drift_log as L
 from eqcheck.models.outfile import atomic_output, make_output_dir
+from eqcheck.sim.check import linear_size
 
 from .messages import CaseContext, case_kinematics, run_messages
 from .scene import scene_bytes
@@ -40,9 +41,12 @@ def _sha256(path, cache: dict | None = None) -> str | None:
 # metadata
 # --------------------------------------------------------------------------------------
 def _verdict_json(v) -> dict:
-    return {"passed": v.passed, "max_drift": v.max_drift, "max_drift_full": v.max_drift_full,
+    return {"verdict": v.verdict, "passed": v.passed, "max_drift": v.max_drift, "max_drift_full": v.max_drift_full,
             "final_drift": list(v.final_drift), "horizon": v.horizon, "method": v.method,
-            "resolution": list(v.resolution), "implied_error": list(v.implied_error), "reasons": list(v.reasons)}
+            "resolution": list(v.resolution), "resolution_worst": v.resolution_worst,
+            "resolution_worst_exact": v.resolution_exact, "implied_error": list(v.implied_error),
+            "reasons": list(v.reasons), "advice": list(v.advice), "warnings": list(v.warnings),
+            "residual": list(v.residual), "residual_floor": list(v.residual_floor), "residual_text": v.residual_text}
 
 
 def _meta_strings(d: dict) -> dict[str, str]:
@@ -239,6 +243,9 @@ def _case_meta(r, ctx: CaseContext, prefix: str, decimate, runs_meta: dict, run_
         "tau_mujoco": list(r.tau_mujoco),
         "mujoco_difference": r.mujoco_difference,
         "tau_scale": list(r.tau_scale),
+        "tau_floor": list(r.tau_floor),
+        "q_simulated": list(r.q_simulated or case.q),
+        "linear_size": linear_size(arm, case.tolerance),
         "tau_claimed": None if case.tau_claimed is None else list(case.tau_claimed),
         "M": np.asarray(r.M, float).tolist(),
         "K": np.asarray(r.K, float).tolist(),
