@@ -322,18 +322,3 @@ def test_pictures_split_over_workers_by_model():
     assert sorted(j.out for p in parts for j in p) == sorted(j.out for j in jobs)
     assert len(_split(jobs[:3], 2)) == 1, "one model: one child"
 
-
-def test_drift_plots_in_a_forked_worker_are_the_plots(tmp_path):
-    """Half of the drift plots drawn in a forked worker: the same files, byte for byte, as drawn here."""
-    from eqcheck.models.scenario import load_scenario
-    from eqcheck.report.plots import drift_plot
-    from eqcheck.report.write import drift_plots
-    from eqcheck.sim.check import check_scenario, default_scenarios
-
-    results = check_scenario(load_scenario(default_scenarios()[0]))[:5]
-    todo = [(r, tmp_path / f"par{k}.png") for k, r in enumerate(results)]
-    got = drift_plots(todo, width=320, height=240)
-    assert [p.name for p in got] == [p.name for _, p in todo]
-    for k, r in enumerate(results):
-        serial = drift_plot(r, tmp_path / f"ser{k}.png", width=320, height=240)
-        assert serial.read_bytes() == got[k].read_bytes()

@@ -79,49 +79,6 @@ class ReportOutput:
     json: Path | None = None
 
 
-_PLOTS: list = []  # (result, path) of the drift plots a forked worker draws (inherited, never pickled)
-
-
-def _plot_in_worker(k: int) -> str:
-    r, out = _PLOTS[k]
-    return str(drift_plot(r, out, width=_PLOTS[-1][0], height=_PLOTS[-1][1]))
-
-
-def drift_plots(todo, *, width: int, height: int, done=None) -> list[Path]:
-    """`drift_plot` of every (result, path) of ``todo``, in order; the second half in a forked worker process
-    (it inherits the results: nothing is copied or pickled) while this process draws the first half."""
-    import multiprocessing
-
-    half = len(todo) // 2
-    if half < 2 or "fork" not in multiprocessing.get_all_start_methods():
-        out = []
-        for r, p in todo:
-            out.append(drift_plot(r, p, width=width, height=height))
-            if done:
-                done(f"drift plot {r.case.name}")
-        return out
-    from concurrent.futures import ProcessPoolExecutor
-
-    import matplotlib.figure  # noqa: F401 - imported once, before the fork, for both processes
-
-    _PLOTS[:] = [*todo, (width, height)]
-    try:
-        with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as pool:
-            theirs = [pool.submit(_plot_in_worker, k) for k in range(half, len(todo))]
-            out = []
-            for r, p in todo[:half]:
-                out.append(drift_plot(r, p, width=width, height=height))
-                if done:
-                    done(f"drift plot {r.case.name}")
-            for (r, _), f in zip(todo[half:], theirs):
-                out.append(Path(f.result()))
-                if done:
-                    done(f"drift plot {r.case.name}")
-        return out
-    finally:
-        _PLOTS.clear()
-
-
 def write_report(entries: list[Entry], out_dir, *, name: str = "report.md", render: bool = True, plots: bool = True,
                  backends=None, width: int = 480, height: int = 360, command: str = "", json_path=None,
                  title: str | None = None, versions: str = "", progress=None) -> ReportOutput:
@@ -151,9 +108,10 @@ def write_report(entries: list[Entry], out_dir, *, name: str = "report.md", rend
         figures = Figures()
         staged = []
         jobs, rel = pose_jobs(entries, stage)
-        # the pictures render in child processes (one per half of the models) while the drift plots are drawn
-        # here and in a forked worker: every core draws
-        finish = rmod.start_render(jobs, width=width, height=height,
+        # the pictures render in a child process while the drift plots are drawn here: both cores draw. One child,
+        # not two: a renderer child costs ~2 CPU-s before its first picture (MuJoCo, matplotlib, the GL context;
+        # measured), more than a second one saves on 14 pictures, and on a shared machine CPU time is wall time
+        finish = rmod.start_render(jobs, width=width, height=height, workers=1,
                                    backends=(rmod.BACKENDS if backends is None else tuple(backends)) if render else ())
         try:
             if plots:
@@ -163,9 +121,11 @@ def write_report(entries: list[Entry], out_dir, *, name: str = "report.md", rend
                         if r.analytic is not None:
                             keys.append(ids[r.case.name].key)
                             todo.append((r, stage / IMG_DIR / f"{keys[-1]}-drift.png"))
-                for key, p in zip(keys, drift_plots(todo, width=width, height=height, done=done)):
+                for key, (r, out) in zip(keys, todo):
+                    p = drift_plot(r, out, width=width, height=height)
                     figures.drift[key] = f"{IMG_DIR}/{p.name}"
                     staged.append(p)
+                    done(f"drift plot {r.case.name}")
         finally:
             outcome = finish()  # also when a plot failed: no child is left behind
         done("pictures")
