@@ -19,7 +19,8 @@ same value is in ``log_time``, ``publish_time`` and the messages' ``timestamp``.
 The exact float time (s) is also in each drift message (``time``).
 
 JSON has no NaN or Infinity: a non-finite number (a diverged run) is written as
-``null`` and read back as NaN.
+``null`` and read back as NaN; in joint_states (Foxglove's JointState: optional
+numbers, never null) it is left out, and read back as NaN too.
 
 Nothing here imports MuJoCo or `sim`: it is numpy and the ``mcap`` reader.
 """

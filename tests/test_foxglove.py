@@ -11,6 +11,7 @@ import copy
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from eqcheck.sim.mcap_log.schemas import DELETION_TYPE, LINE_TYPE, SCHEMAS
@@ -143,6 +144,65 @@ def test_every_logged_message_validates_against_its_schema(log_file):
         assert not errors, f"{topic}: {errors[0].message} at {list(errors[0].absolute_path)}"
         seen.add(schema["title"])
     assert set(FOXGLOVE) <= seen
+
+
+PENDULUM = Path(__file__).resolve().parent.parent / "models" / "pendulum.toml"
+
+
+@pytest.fixture(scope="module")
+def diverged_log(tmp_path_factory):
+    """A log whose claimed run diverges: 1e9 N m on a pendulum, MuJoCo stops it (NaN from there on)."""
+    from eqcheck.models.scenario import load_scenario
+    from eqcheck.sim.check import check_scenario
+    from eqcheck.sim.mcap_log import write_log
+
+    d = tmp_path_factory.mktemp("diverged")
+    (d / "s.toml").write_text(f'model = "{PENDULUM.as_posix()}"\n[units]\nangle = "deg"\n[check]\nduration = 3.0\n'
+                              '[[case]]\nname = "fling"\nq = [30]\ntau_claimed = [1e9]\n')
+    sc = load_scenario(d / "s.toml")
+    (r,) = check_scenario(sc)
+    assert not np.isfinite(r.claimed.q).all(), "the fixture diverges"
+    return r, write_log([r], scenario=sc, log_dir=d)
+
+
+def test_a_diverged_run_validates_against_foxgloves_schemas(diverged_log):
+    """JointState's position/velocity/effort are optional numbers (never null): a non-finite value is left out;
+    a transform whose pose is not finite is not published; the drift topic keeps its documented null."""
+    jsonschema = pytest.importorskip("jsonschema")
+    from eqcheck.analysis.drift_log import load_log
+
+    r, path = diverged_log
+    by_topic: dict = {}
+    for topic, schema, msg in _messages(path):
+        errors = list(jsonschema.Draft202012Validator(schema).iter_errors(msg))
+        assert not errors, f"{topic}: {errors[0].message} at {list(errors[0].absolute_path)}"
+        by_topic.setdefault(topic, []).append(msg)
+    states = by_topic["/fling/claimed/joint_states"]
+    left_out = [m for m in states if "position" not in m["joints"][0]]
+    assert left_out and all(set(m["joints"][0]) == {"name", "effort"} for m in left_out)
+    assert all(isinstance(m["joints"][0]["position"], float) for m in states if m not in left_out)
+    assert any(m["joints"][0]["drift"] is None for m in by_topic["/fling/claimed/drift"]), "drift: null kept"
+    t_nan = float(np.asarray(r.claimed.time)[~np.isfinite(r.claimed.q).all(axis=1)][0])
+    tf_times = [m["transforms"][0]["timestamp"]["sec"] + 1e-9 * m["transforms"][0]["timestamp"]["nsec"]
+                for m in by_topic["/fling/claimed/tf"]]
+    assert len(tf_times) > 2 and max(tf_times) < t_nan < float(r.claimed.time[-1]), \
+        "transforms while the run moves, none once it diverged (not even the last step)"
+    # read back: a left-out value is NaN, as a null was
+    rl = load_log(path)["fling"].claimed
+    q = np.asarray(r.claimed.q)[rl.step]
+    assert np.array_equal(rl.q, q, equal_nan=True) and np.isnan(rl.q).any()
+    assert np.array_equal(rl.qdot, np.asarray(r.claimed.qdot)[rl.step], equal_nan=True)
+
+
+def test_foxgloves_joint_state_refuses_null(diverged_log):
+    """Negative control: the representation used before (null for a diverged value) does not validate."""
+    jsonschema = pytest.importorskip("jsonschema")
+    _, path = diverged_log
+    msg = next(m for t, _, m in _messages(path) if t == "/fling/claimed/joint_states")
+    v = jsonschema.Draft202012Validator(SCHEMAS["foxglove.JointStates"])
+    assert v.is_valid(msg)
+    msg["joints"][0]["position"] = None
+    assert not v.is_valid(msg)
 
 
 def test_the_schemas_refuse_what_foxglove_refuses(log_file):

@@ -34,7 +34,8 @@ an integer N every N-th step (1: every step). Times are simulated time in intege
 nanoseconds, t = 0 == 0 ns (the Unix epoch), never the wall clock
 (`analysis.drift_log.TIME_EPOCH`). Messages are JSON (floats in a shortest text that
 reads back bit for bit: Python's ``repr`` in the per-step topics, orjson's in the
-metadata, scene and wrenches; non-finite values as ``null``); schemas are JSON
+metadata, scene and wrenches; non-finite values as ``null``, left out of Foxglove's
+JointState and FrameTransforms, whose numbers may not be null); schemas are JSON
 Schema. The file is written through mcap's public ``Writer`` API only. Metadata records ``eqcheck.run`` and ``eqcheck.case`` (JSON
 strings) hold everything `analysis.drift_log` needs to redo the linear analysis
 without MuJoCo; the scenario and model files are attached. Nothing here compiles

@@ -8,7 +8,7 @@ from eqcheck.analysis.kinematics import forward_kinematics
 
 from .scene import quat_from_x, quat_xyzw
 from .steps import TF_STILL
-from .text import abs_texts_batch, int_texts, json_bytes, lit, qf, render, texts_batch
+from .text import abs_texts_batch, int_texts, json_bytes, lit, optional, qf, render, texts_batch
 
 INTEGRATORS = {"EULER": "Euler", "RK4": "RK4", "IMPLICIT": "implicit", "IMPLICITFAST": "implicitfast"}
 
@@ -47,7 +47,7 @@ class CaseContext:
         self.load_rot = [quat_from_x(ld.force if np.any(ld.force) else ld.moment) for ld in r.loads]
         self._scene = None
         self._frames: dict = {}
-        # q0, then the tf rows of every run that leaves q0 (non-finite rows drawn at q0, then NaN)
+        # q0, then the tf rows of every run that leaves q0 (non-finite rows computed at q0, then left out)
         q0 = np.asarray(r.case.q, float)
         self._tf_rows = tf_rows
         blocks, self._where = [q0[None, :]], {}
@@ -86,10 +86,10 @@ class CaseContext:
             m = len(qt)
             if label in self._where:
                 a, _, finite = self._where[label]
-                P = pose[a:a + m].copy()
-                P[~finite] = np.nan
-                if not np.all(np.abs(P - self.pose0) <= TF_STILL * scale):  # NaN: moving
-                    self.poses[label] = (np.arange(m), P)
+                P = pose[a:a + m]
+                if not (finite.all() and np.all(np.abs(P - self.pose0) <= TF_STILL * scale)):
+                    keep = np.flatnonzero(finite)  # a pose that is not finite (diverged) is not published
+                    self.poses[label] = (keep, P[keep])
                     continue
             keep = np.array([0, m - 1] if m > 1 else [0])
             self.poses[label] = (keep, np.broadcast_to(self.pose0, (len(keep), pose.shape[1])))
@@ -194,8 +194,8 @@ def run_messages(items: list) -> list:
         # joint states (Foxglove)
         pieces = stamp + [',"joints":[']
         for j, key in enumerate(ctx.joint_keys):
-            pieces += [("," if j else "") + key + ',"position":', pos[j], ',"velocity":', vel[j], ',"effort":',
-                       eff[j], "}"]
+            pieces += [("," if j else "") + key, *optional(',"position":', pos[j]),
+                       *optional(',"velocity":', vel[j]), *optional(',"effort":', eff[j]), "}"]
         msgs[L.JOINT_STATES] = (tns, steps, render(pieces + ["]}"], n))
         # drift: the running max texts reuse the drift's own (|x| is x without its sign)
         pieces = stamp + [',"time":', tt, ',"step":', stp, ',"joints":[']
@@ -219,14 +219,15 @@ def run_messages(items: list) -> list:
         # body and load frames at the tf steps
         keep = poses[i][0]
         m = len(keep)
-        if m not in tf_stamps:
+        kept = keep.tobytes()
+        if kept not in tf_stamps:
             tf = tf_all[keep]
             if m == n:
-                tf_stamps[m] = (tf, tns, sec, nsec)
+                tf_stamps[kept] = (tf, tns, sec, nsec)
             else:
                 tf_ns = np.rint(time_all[tf] * 1e9).astype(np.int64)
-                tf_stamps[m] = (tf, tf_ns) + tuple(int_texts(tf_ns // 1_000_000_000, tf_ns % 1_000_000_000))
-        tf, tf_ns, tsec, tnsec = tf_stamps[m]
+                tf_stamps[kept] = (tf, tf_ns) + tuple(int_texts(tf_ns // 1_000_000_000, tf_ns % 1_000_000_000))
+        tf, tf_ns, tsec, tnsec = tf_stamps[kept]
         pt = tf_texts[i]
         pieces = ['{"transforms":[']
         for k, (head, ip, ir) in enumerate(ctx.frame_columns(label)):

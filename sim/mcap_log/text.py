@@ -109,6 +109,17 @@ def abs_texts_batch(values: np.ndarray, signed: np.ndarray, signed_texts: list) 
     return out
 
 
+def optional(head: str, col) -> list:
+    """The pieces of an optional JSON field: ``head`` (',"key":') and its texts ``col`` (a literal or n texts),
+    left out of the messages where the value is not finite ("null"), for schemas whose number field may be
+    absent but not null (Foxglove's JointState)."""
+    if col.__class__ is str:
+        return [] if col == "null" else [head + col]
+    if "null" not in col:
+        return [head, col]
+    return [["" if t == "null" else head + t for t in col]]
+
+
 def render(pieces: list, n: int) -> list[bytes]:
     """``n`` JSON messages from ``pieces``: literal text (str, ``%`` escaped) and columns (lists of n texts).
 
