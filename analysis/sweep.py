@@ -793,13 +793,15 @@ def tau_chunk(arm: ArmModel, q: np.ndarray, loads=(), payload: Payload | None = 
               method: str = "kernel") -> np.ndarray:
     """tau_eq (m x npayload x nq) of poses ``q`` (m x nq) for every payload mass.
 
-    Plain data in, a numpy array out: this is what a Dask task runs. ``method``
-    'kernel' (`StaticKernel`), 'jacobian' or 'recursive' (`analysis.statics`).
+    A payload's load is its weight, mass x ``arm.gravity``: none with ``gravity`` off
+    (then every payload column equals the one without it). Plain data in, a numpy
+    array out: this is what a Dask task runs. ``method`` 'kernel' (`StaticKernel`),
+    'jacobian' or 'recursive' (`analysis.statics`).
     """
     q = np.ascontiguousarray(q, float)
     masses = np.array(payload.masses if payload else (0.0,), float)
     unit = ()
-    if payload is not None:
+    if payload is not None and gravity:
         g = np.asarray(arm.gravity, float)
         unit = (Load(payload.body, payload.point, force=g),)
     if method == "kernel":
@@ -816,7 +818,7 @@ def tau_chunk(arm: ArmModel, q: np.ndarray, loads=(), payload: Payload | None = 
     else:
         raise ValueError(f"method: expected 'kernel', 'jacobian' or 'recursive', got {method!r}")
     if per_kg is None:
-        return base[:, None, :].copy()
+        return np.repeat(base[:, None, :], len(masses), axis=1)
     return base[:, None, :] + masses[None, :, None] * per_kg[:, None, :]
 
 

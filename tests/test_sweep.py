@@ -130,6 +130,25 @@ def test_payload_sweep_is_linear_in_the_payload(seed_arm):
     assert tau[i0, masses.index(1.0), 0] - tau[i0, 0, 0] == pytest.approx(9.81 * 2.0, rel=1e-12)
 
 
+@pytest.mark.parametrize("method", ["kernel", "jacobian", "recursive"])
+def test_a_payload_weighs_nothing_with_gravity_off(seed_arm, method):
+    """tau_chunk's payload is a weight, mass x gravity: with gravity off every payload column is the torque of
+    the fixed loads alone (it used to add m g all the same); negative control: with gravity on it adds m g."""
+    q = random_q(np.random.default_rng(3), seed_arm, 40)
+    fixed = (Load(2, (0.3, 0.0, 0.0), force=(0.0, 4.0, 0.0)),)
+    pay = Payload(2, (0.5, 0.0, 0.0), (0.0, 1.0, 7.5))
+    off = tau_chunk(seed_arm, q, fixed, pay, gravity=False, method=method)
+    assert off.shape == (40, 3, seed_arm.nq)
+    want = tau_eq_jacobian(seed_arm, q, fixed, gravity=False)
+    for k in range(3):
+        assert np.allclose(off[:, k], want, rtol=1e-12, atol=1e-12)
+    on = tau_chunk(seed_arm, q, fixed, pay, gravity=True, method=method)
+    g = np.asarray(seed_arm.gravity)
+    weight = tau_eq_jacobian(seed_arm, q, fixed + (Load(2, (0.5, 0.0, 0.0), force=7.5 * g),))
+    assert np.allclose(on[:, 2], weight, rtol=1e-12, atol=1e-12)
+    assert np.abs(on[:, 2] - on[:, 0]).max() > 1.0, "with gravity the payload's weight is there"
+
+
 def test_methods_agree(seed_arm):
     spec = make_spec(seed_arm, samples=3000, payload=Payload(2, (0.5, 0.0, 0.0), (0.0, 1.0)))
     ref = sweep(seed_arm, spec, method="jacobian").tau
