@@ -29,7 +29,7 @@ from eqcheck.analysis.kinematics import (
 )
 from eqcheck.models.arm import ArmModel
 
-__all__ = ["SingularityReport", "analyse", "describe_wrench"]
+__all__ = ["SingularityReport", "analyse", "describe_wrench", "singular_inertia"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -142,3 +142,20 @@ def analyse(arm: ArmModel, q, *, body, point, tol: float = 1e-9) -> SingularityR
         flag=flag,
         descriptions=descriptions,
     )
+
+
+def singular_inertia(M: np.ndarray, joint_names) -> str | None:
+    """Why the joint-space inertia M (nq x nq, kg m^2 | kg) is singular at a pose, or None.
+
+    Only a body with several joints can make it so (its joints aligned at this pose, e.g.
+    a wrist merged from massless links at a gimbal lock): some motion then moves no mass,
+    and the drift along it is undetermined. Singular: smallest eigenvalue <= 1e-12 x largest.
+    """
+    lam, vec = np.linalg.eigh(np.asarray(M, float))
+    if lam.size and lam[0] > 1e-12 * lam[-1]:
+        return None
+    v = np.abs(vec[:, 0])
+    joints = [n for n, x in zip(joint_names, v) if x >= 0.1 * v.max()]
+    return (f"the joint-space inertia matrix is singular at this pose (eigenvalues {lam[0]:.3g} to {lam[-1]:.3g}): "
+            f"a motion of joints {joints} moves no mass (a body's joints aligned, e.g. massless wrist links at a "
+            "gimbal lock), so the drift is undetermined; check a pose away from it")

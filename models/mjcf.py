@@ -56,8 +56,12 @@ def build_spec(arm: ArmModel, *, timestep: float = 0.001) -> mujoco.MjSpec:
         sb.explicitinertial = True
         sb.mass = b.mass
         sb.ipos = list(b.com)
-        inertia = np.asarray(b.inertia)
-        sb.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
+        if _massless(b):  # a frame fixed to its parent (a reference part, a URDF link without <inertial>)
+            sb.inertia = [0.0, 0.0, 0.0]  # (fullinertia refuses the zero matrix; a massless fixed body is fine)
+        else:
+            inertia = np.asarray(b.inertia)
+            sb.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2],
+                              inertia[1, 2]]
         sb.gravcomp = b.gravcomp
         for j in b.joints:
             sj = sb.add_joint(
@@ -91,6 +95,11 @@ def build_spec(arm: ArmModel, *, timestep: float = 0.001) -> mujoco.MjSpec:
         else:
             a.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
     return spec
+
+
+def _massless(b) -> bool:
+    """No mass and no inertia: a frame that adds nothing (only a body without joints may be one)."""
+    return b.mass == 0.0 and not np.any(np.asarray(b.inertia))
 
 
 def build_model(arm: ArmModel, *, timestep: float = 0.001) -> mujoco.MjModel:
@@ -142,7 +151,10 @@ def _restore_precision(xml: str, arm: ArmModel) -> str:
                 inertial.attrib.pop(k, None)
             inertial.set("pos", _num(b.com))
             inertial.set("mass", repr(float(b.mass)))
-            inertial.set("fullinertia", _num([i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]))
+            if _massless(b):
+                inertial.set("diaginertia", "0 0 0")
+            else:
+                inertial.set("fullinertia", _num([i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]))
         for jel in el.findall("joint"):
             j = joints.get(jel.get("name"))
             if j is not None:

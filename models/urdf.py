@@ -19,7 +19,12 @@ URDF is SI throughout (m, kg, kg m^2, rad; efforts N m or N). What is read:
   joints cannot represent it; make the joint ``fixed`` or drop the mimic), unknown joint
   types, two roots, a cycle, a link reached twice, a missing parent or child link,
   duplicate names, NaN or non-physical inertias, an ``<inertial>`` without ``<mass>``,
-  a moving massless link (MuJoCo cannot simulate one).
+  a moving link that carries no mass at all (its joint holds nothing).
+* links without mass (no ``<inertial>``, or mass 0): fixed to the world or merged by
+  fixed joints, they add nothing; a massless link moved by a joint that moves exactly
+  one other link (a wrist's intermediate link) is merged into that link's body, its
+  joint becoming the body's first joint (exact kinematics; MuJoCo cannot simulate a
+  massless moving body), see `_merge_massless`.
 
 Gravity is -9.81 m/s^2 along the root link's z axis (the ROS convention). The root
 link is fixed at the world origin. Bodies are in depth-first order (MuJoCo's); each
@@ -28,6 +33,7 @@ moving joint gets a `Motor` of its own name, gear 1.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -307,10 +313,10 @@ def _assemble(r: _Reader, name: str, links, incoming, order) -> ArmModel:
             pose[link] = (pp + pr @ j.pos, pr @ j.rot)
     inertials = {n: r.inertial(links[n], f"link {n!r}") for n in order}
     visual_notes: dict = {}
-    bodies, index = [], {}
     if world is not None and inertials[world] is not None and inertials[world].mass > 0:
         raise r.error("link 'world'", "the root link 'world' is the fixed world frame (ROS convention) and has "
                                       "an <inertial>: rename it if it is a part of the robot")
+    recs: dict[str, _BodyRec] = {}
     for b in [n for n in order if body_of[n] == n]:
         members = [n for n in order if body_of[n] == b]
         items, frames, geoms = [], [], []
@@ -328,30 +334,35 @@ def _assemble(r: _Reader, name: str, links, incoming, order) -> ArmModel:
         else:
             mass, com, inertia = 0.0, np.zeros(3), np.zeros((3, 3))
         j = incoming.get(b)
-        if j is None:
-            parent, bpos, bquat, bjoints = -1, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), ()
-        elif j.kind is None:  # fixed to the world link
-            parent, bpos, bquat, bjoints = -1, as_tuple(j.pos), mat_to_quat(j.rot), ()
-        else:
-            if mass <= 0:
-                raise r.error(f"link {b!r}", f"moves (joint {j.name!r}) but has no mass, nor has any link fixed to "
-                                             "it: MuJoCo cannot simulate a massless moving body; give it an "
-                                             "<inertial>")
+        rec = _BodyRec(b, None, np.zeros(3), np.eye(3), [], mass, com, inertia, frames, geoms)
+        if j is not None and j.kind is None:  # fixed to the world link
+            rec.pos, rec.rot = j.pos, j.rot
+        elif j is not None:
             pp, pr = pose[j.parent]
-            parent = -1 if body_of[j.parent] is None else index[body_of[j.parent]]
-            bpos, bquat = as_tuple(pp + pr @ j.pos), mat_to_quat(pr @ j.rot)
-            bjoints = (Joint(j.name, j.kind, as_tuple(j.axis), (0.0, 0.0, 0.0), j.range, damping=j.damping,
-                             frictionloss=j.friction),)
+            rec.parent = body_of[j.parent]
+            rec.pos, rec.rot = pp + pr @ j.pos, pr @ j.rot
+            rec.joints = [Joint(j.name, j.kind, as_tuple(j.axis), (0.0, 0.0, 0.0), j.range, damping=j.damping,
+                                frictionloss=j.friction)]
+        recs[b] = rec
+    merged = _merge_massless(r, recs, incoming)
+    bodies, index = [], {}
+    for b, rec in recs.items():
         index[b] = len(bodies)
-        bodies.append(Body(name=b, parent=parent, pos=bpos, quat=bquat, mass=float(mass), com=as_tuple(com),
-                           inertia=tuple(as_tuple(row) for row in inertia), joints=bjoints, parts=tuple(frames),
-                           geoms=tuple(geoms)))
+        bodies.append(Body(name=b, parent=-1 if rec.parent is None else index[rec.parent], pos=as_tuple(rec.pos),
+                           quat=mat_to_quat(rec.rot), mass=float(rec.mass), com=as_tuple(rec.com),
+                           inertia=tuple(as_tuple(row) for row in rec.inertia), joints=tuple(rec.joints),
+                           parts=tuple(rec.frames), geoms=tuple(rec.geoms)))
     moving = [j for j in incoming.values() if j.kind is not None]
     motors = tuple(Motor(j.name, j.name, 1.0, j.effort) for j in sorted(moving, key=lambda j: order.index(j.child)))
     notes = []
-    if len(order) > len(bodies) + (world is not None):
-        notes.append(f"URDF: {len(order) - len(bodies) - (world is not None)} links on fixed joints merged into their parents' bodies "
+    fixed = len(order) - len(bodies) - (world is not None) - len(merged)
+    if fixed:
+        notes.append(f"URDF: {fixed} links on fixed joints merged into their parents' bodies "
                      "(combined mass properties; their frames stay named frames for loads)")
+    for link, (into, lost) in merged.items():
+        notes.append(f"URDF: link {link!r} has no mass and moves one link, {into!r}: its joint is simulated as a "
+                     f"joint of {into!r}'s body (MuJoCo cannot simulate a massless moving body; the kinematics are "
+                     f"exact), so {[link, *lost]} cannot carry loads")
     if visual_notes:
         dropped = ", ".join(f"{n} {k}" for k, n in sorted(visual_notes.items()))
         notes.append(f"URDF visuals not loaded ({dropped}): meshes are not needed for statics (never opened; "
@@ -364,6 +375,112 @@ def _assemble(r: _Reader, name: str, links, incoming, order) -> ArmModel:
                    notes=tuple(notes))
     check_arm(arm, r.file)  # every number within its bound, as for the other formats
     return arm
+
+
+@dataclass
+class _BodyRec:
+    """A body being assembled: its ``parent`` body (None: the world), pose in the parent body's frame at q = 0,
+    joints (axes and anchors in its own frame, applied in order, as MuJoCo does) and mass properties."""
+
+    name: str
+    parent: str | None
+    pos: np.ndarray
+    rot: np.ndarray
+    joints: list
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+    frames: list
+    geoms: list
+
+
+def _merge_massless(r: _Reader, recs: dict, incoming) -> dict:
+    """Moving bodies without mass, merged into the one body they move (``recs`` changed in place).
+
+    MuJoCo refuses a moving body whose mass or inertia is below mjMINVAL. A massless
+    link between two joints (a wrist's intermediate link) holds nothing itself; when it
+    moves exactly one link, its joint becomes that link's first joint: MuJoCo applies a
+    body's joints in order in the body frame, so the joint's axis and anchor are
+    expressed in the child's frame and the kinematics are exact. Refused (one line):
+    a massless moving link that moves nothing with mass (its joint holds nothing; the
+    mass matrix is singular), one that moves several links, and a merge whose joints
+    move the body the same way (collinear axes: the mass matrix is singular).
+    Returns {merged link: (the body it went into, its frames that are gone)}.
+    """
+    kids: dict[str, list[str]] = {}
+    for b, rec in recs.items():
+        kids.setdefault(rec.parent, []).append(b)
+    carried: dict[str, float] = {}
+    for b in reversed(list(recs)):  # children after parents: the mass each body carries, itself included
+        carried[b] = recs[b].mass + sum(carried[c] for c in kids.get(b, ()))
+    merged: dict = {}
+    for b in list(recs):
+        rec = recs[b]
+        if rec.mass > 0 or not rec.joints:
+            continue
+        joint = incoming[b].name
+        if carried[b] <= 0:
+            raise r.error(f"link {b!r}", f"has no mass, nor has any link it carries: its joint {joint!r} holds "
+                                         "nothing and its motion is undetermined (a singular mass matrix, which "
+                                         f"MuJoCo refuses); make {joint!r} fixed or give {b!r} an <inertial>")
+        moved = kids.get(b, [])
+        if len(moved) != 1:
+            raise r.error(f"link {b!r}", f"moves (joint {joint!r}) but has no mass and moves {len(moved)} links "
+                                         f"{moved}: MuJoCo cannot simulate a massless moving body, and it can be "
+                                         "merged into the link it moves only when that is one; give it an <inertial>")
+        c = moved[0]
+        child = recs[c]
+        p, R = child.pos, child.rot  # the child's frame in b's
+        shifted = [dataclasses.replace(jt, axis=as_tuple(R.T @ np.asarray(jt.axis)),
+                                       anchor=as_tuple(R.T @ (np.asarray(jt.anchor) - p))) for jt in rec.joints]
+        child.joints = shifted + child.joints
+        child.pos, child.rot, child.parent = rec.pos + rec.rot @ p, rec.rot @ R, rec.parent
+        problem = _dependent_joints(child.joints)
+        if problem:
+            raise r.error(f"link {b!r}", f"has no mass; merged into {c!r}, joints {[jt.name for jt in child.joints]} "
+                                         f"{problem}: the mass matrix would be singular; give {b!r} an <inertial>")
+        kids[rec.parent] = [c if x == b else x for x in kids[rec.parent]]
+        merged[b] = (c, [f.name for f in rec.frames])
+        for m, (into, lost) in list(merged.items()):
+            if into == b:
+                merged[m] = (c, lost)
+        del recs[b]
+    return merged
+
+
+def _dependent_joints(joints) -> str | None:
+    """Why the joints of one body (applied in order, MuJoCo's convention) cannot move it independently, or None.
+
+    Their twists, in the body's frame before the first joint, must be linearly
+    independent; tested at a generic configuration (a fixed pseudo-random one), so
+    that only a structural dependence counts, not one at a particular pose.
+    """
+    rng = np.random.default_rng(20250101)
+    scale = max([float(np.linalg.norm(j.anchor)) for j in joints] + [1e-3])
+    R, t = np.eye(3), np.zeros(3)  # the frame after the joints so far, in the first joint's frame
+    cols = []
+    for j in joints:
+        u, a = np.asarray(j.axis, float), np.asarray(j.anchor, float)
+        w = R @ u
+        if j.kind == REVOLUTE:
+            ap = R @ a + t
+            cols.append(np.concatenate([w, np.cross(ap, w) / scale]))  # (omega, v at the origin): v = a x omega
+            q = rng.uniform(-np.pi, np.pi)
+            Rq = _axis_angle(u, q)
+            t, R = t + R @ (a - Rq @ a), R @ Rq
+        else:
+            cols.append(np.concatenate([np.zeros(3), w]))
+            t = t + R @ (u * rng.uniform(-1.0, 1.0) * scale)
+    sv = np.linalg.svd(np.array(cols).T, compute_uv=False)
+    if sv[-1] <= 1e-9 * sv[0]:
+        return "move the body along dependent directions (collinear axes or parallel slides)"
+    return None
+
+
+def _axis_angle(u: np.ndarray, q: float) -> np.ndarray:
+    """The rotation by ``q`` rad about the unit vector ``u`` (Rodrigues)."""
+    k = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+    return np.eye(3) + math.sin(q) * k + (1.0 - math.cos(q)) * (k @ k)
 
 
 def _place(g: Geometry, pos: np.ndarray, rot: np.ndarray) -> Geometry:

@@ -19,6 +19,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from eqcheck.analysis.singularity import singular_inertia
 from eqcheck.analysis.statics import tau_eq_jacobian, tau_eq_recursive
 from eqcheck.analysis.wrench import Load, LoadBatch, resolve_load
 from eqcheck.models.arm import PRISMATIC, ArmModel
@@ -313,11 +314,15 @@ def prepare_cases(cases, arm: ArmModel, cm: CheckModel) -> list[_Prepared]:
             loads = loads_all[k]
             mujoco.mj_resetData(model, data)
             data.qpos[:] = names.qpos(q)
-            mujoco.mj_inverse(model, data)
+            with mujoco_warnings.captured():  # a singular M warns (refused below): not on stderr, no MUJOCO_LOG.TXT
+                mujoco.mj_inverse(model, data)
             tau_mj = names.joint_v(data.qfrc_inverse - generalized_load(model, data, loads, body_id=body_id))
             M = np.zeros((model.nv, model.nv))
             mujoco.mj_fullM(model, data, M)
             M = names.joint_matrix(M)
+            singular = singular_inertia(M, arm.joint_names)
+            if singular:
+                raise InputError(arm.source, f"case {cases[k].name!r} q", singular)
             xfrc = xfrc_applied(model, data, loads, body_id=body_id)
             load_xfrc = np.array([xfrc_applied(model, data, (ld,), body_id=body_id)[body_id[ld.body]]
                                   for ld in loads]).reshape(nl, 6)

@@ -15,6 +15,7 @@ left to MuJoCo, and a torque beyond the rating is reported as saturation.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -201,7 +202,11 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
             switch_off(f"{kind} actuator {a.name or name} (run as a torque motor)",
                        f"actuator {a.name or name} (not a torque motor: its feedback would hold a wrong torque) "
                        "runs as an unrated torque motor for the check")
-    model = spec.compile()
+    with warnings.catch_warnings(record=True) as said:  # the Python bindings turn compiler warnings into these
+        warnings.simplefilter("always")
+        model = spec.compile()
+    for w in dict.fromkeys(str(w.message) for w in said):
+        notes.append(f"MuJoCo warned while compiling the model, i.e. at its zero pose q = 0, not the case's: {w}")
     model.opt.timestep = timestep
     for bit in DISABLED:
         model.opt.disableflags |= int(bit)
