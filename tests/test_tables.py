@@ -96,6 +96,21 @@ def test_run_text_gives_every_figure_its_unit_in_the_scenario_units(arms):
             assert figures_without_unit(line) == [], line
 
 
+def test_the_markdown_report_gives_saturation_in_the_tables_units(arms):
+    """The report's verdict cell renders the run's Saturation as the terminal table does (one function), in the
+    N*mm of the scenario's torque columns; negative control: the SI message the verdict holds is not there."""
+    from eqcheck.report.markdown import Entry, build_markdown
+
+    sc = load_scenario(arms / "sc.toml")
+    results = check_scenario(sc)
+    doc = build_markdown([Entry(sc, results)])
+    sat = "saturated: joint j1 needs 2059.4 N*mm (2059.4 N*mm at the motor), motor rating -50..50 N*mm"
+    assert sat in case_table(sc, results) and sat.replace("*", "\\*") in doc  # (Markdown escapes *)
+    si = results[0].analytic.saturated[0]
+    assert "N*m " in si and si in results[0].analytic.verdict.reasons
+    assert si.replace("*", "\\*") not in doc
+
+
 def test_torques_text_gives_every_figure_its_unit(arms):
     sc = load_scenario(arms / "sc.toml")
     text = torque_table(sc, analytic_only(sc))

@@ -134,6 +134,14 @@ def fquantity(values, units, digits: int = 6, *, missing: str = "n/a") -> str:
     return "[" + ", ".join(f"{fg(v, digits, missing=missing)} {u}" for v, u in zip(values, units)) + "]"
 
 
+def reasons_in_units(run, reasons, *, length: float, length_unit: str) -> list[str]:
+    """A run's verdict ``reasons`` with each saturation (the run's `sim.check.Saturation`, whose SI message the
+    reasons hold) in the units of the tables: N*<length_unit> (revolute; ``length`` m per unit) or N; the other
+    reasons as they are."""
+    sats = dict(zip(run.saturated, run.saturation))
+    return [sats[x].text(length=length, length_unit=length_unit) if x in sats else x for x in reasons]
+
+
 def fdrift(x, tol: float) -> str:
     """A drift in rad|m; round-off-level values as a bound (machine independent)."""
     if x is None:

@@ -28,6 +28,7 @@ from .format import (
     ft,
     fvec,
     is_prismatic,
+    reasons_in_units,
     slug,
 )
 from . import mdtext as md
@@ -353,8 +354,9 @@ def _case_section(e: Entry, v: CaseView, r, figures: Figures, C, M, cid: CaseId)
         pri = is_prismatic(r.arm)
         for label, run in runs:
             vd = run.verdict
+            reasons = reasons_in_units(run, vd.reasons, length=sc.length, length_unit=sc.length_unit)
             verdict = words.verdict(vd.verdict) + ("" if vd.passed else ": " + "; ".join(
-                md.text(x) for x in vd.reasons + vd.advice))
+                md.text(x) for x in reasons + list(vd.advice)))
             out.append(f"| {label} | {fvec(disp_tau(run.tau, pri, sc.length), d)} | "
                        f"{fdrift(vd.max_drift, v.tolerance)} | {fg(vd.horizon, 4)} s of {fg(v.duration, 4)} s | "
                        f"{fvec(disp_tau(vd.residual, pri, sc.length), 2)} ({vd.residual_text}) | {verdict} |")

@@ -17,7 +17,7 @@ from eqcheck.models.arm import PRISMATIC, REVOLUTE
 from eqcheck.models.scenario import Scenario
 
 from . import words
-from .format import fg, fquantity, joint_units
+from .format import fg, fquantity, joint_units, reasons_in_units
 
 __all__ = ["case_table", "torque_table", "singularity_flags", "display_q", "display_tau", "q_units", "tau_units"]
 
@@ -100,9 +100,8 @@ def tolerance_text(sc: Scenario, arm, tolerance: float) -> str:
 def reason_text(sc: Scenario, arm, run, reason: str, tolerance: float) -> str:
     """A verdict reason with its figures in the scenario's units (saturation, drift beyond the tolerance);
     other reasons carry no joint figure and are shown as they are."""
-    for sat_text, sat in zip(run.saturated, run.saturation):
-        if reason == sat_text:
-            return sat.text(length=sc.length, length_unit=sc.length_unit)
+    if reason in run.saturated:
+        return reasons_in_units(run, [reason], length=sc.length, length_unit=sc.length_unit)[0]
     if reason.startswith("drift ") and " exceeds tolerance " in reason:
         return f"drift {drift_text(sc, arm, run)} exceeds the tolerance {tolerance_text(sc, arm, tolerance)}"
     return reason
