@@ -41,7 +41,7 @@ import numpy as np
 
 from eqcheck.models import units
 from eqcheck.models.arm import PRISMATIC, ArmModel
-from eqcheck.models.errors import InputError, fmt, fmt_bytes, fmt_count
+from eqcheck.models.errors import InputError, fmt, fmt_bytes, fmt_count, not_a_file
 from eqcheck.models.tomlread import Reader, check_number, check_vector, load_toml
 
 __all__ = ["LoadSpec", "CaseSpec", "Scenario", "load_scenario", "pose_scenario", "model_units", "arm_reach",
@@ -305,8 +305,9 @@ def pose_scenario(model: str | Path, *, q, angle_unit: str | None = None, length
         from eqcheck.models.mjcf import load_arm as arm_loader
     mpath = Path(model).resolve()
     file = str(model)
-    if not mpath.is_file():
-        raise InputError(file, "", "model file not found")
+    problem = not_a_file(model, what="model file")  # not found, a directory, not a regular file
+    if problem is not None:
+        raise problem
     own = model_units(mpath)
     names = {"length": length_unit or own[0], "angle": angle_unit or own[1], "mass": mass_unit}
     for kind, name in names.items():
@@ -351,9 +352,11 @@ def is_model_file(path: str | Path) -> bool:
     """True for a model file (MJCF, URDF, or a CAD parameter file: [[part]]s and no [[case]]), False for
     anything else (a scenario file, or a file that cannot be read: its reader says why)."""
     p = Path(path)
+    if not p.is_file():  # missing, a directory (even one named arm.urdf), a FIFO: the reader says which
+        return False
     if p.suffix.lower() in MODEL_SUFFIXES:
         return True
-    if p.suffix.lower() != ".toml" or not p.is_file():
+    if p.suffix.lower() != ".toml":
         return False
     try:
         table = load_toml(p)

@@ -358,6 +358,16 @@ def test_a_directory_given_as_a_model_or_a_log(tmp_path, capsys):
     rc, _, err = _cli(["run", scen, "--no-log"], capsys)
     assert rc == 2
     _one_line_error(err, "is a directory", "model")
+    # as the model of a pose (--q), or given to run/torques without one: the directory, never "a model file"
+    (tmp_path / "plain").mkdir()
+    for name in ("plain", "m.urdf", "m.toml"):
+        for argv in (["run", tmp_path / name, "--q", "1", "--no-log"], ["torques", tmp_path / name, "--q", "1"],
+                     ["run", tmp_path / name, "--no-log"]):
+            rc, out, err = _cli(argv, capsys)
+            assert rc == 2 and out == "" and "model file, not a scenario" not in err and "not found" not in err
+            _one_line_error(err, "is a directory")
+    rc, _, err = _cli(["run", tmp_path / "missing.urdf", "--q", "1", "--no-log"], capsys)
+    assert rc == 2 and "model file not found" in err, "negative control: a missing file is still 'not found'"
 
 
 @pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no FIFOs here")

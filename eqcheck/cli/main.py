@@ -87,11 +87,12 @@ def _scenarios_of(args, overrides=None) -> list:
     from eqcheck.models.scenario import is_model_file, pose_scenario
 
     if len(args.scenario) != 1:
-        raise UsageError(f"--q: give exactly one model file (CAD .toml or MJCF .xml), got {len(args.scenario)}")
+        raise UsageError(f"--q: give exactly one model file (CAD .toml, MJCF .xml or URDF .urdf), got "
+                         f"{len(args.scenario)}")
     model = args.scenario[0]
     if Path(model).is_file() and not is_model_file(model):
         raise InputError(model, "--q", "is not a model file (a scenario has its own poses): give a CAD parameter "
-                                       "file (.toml) or MJCF (.xml) with --q")
+                                       "file (.toml), MJCF (.xml) or URDF (.urdf) with --q")
     payloads = [(pl.body, pl.point, pl.masses[0]) for pl in (parse_payload(t) for t in args.payload or ())]
     return [pose_scenario(model, q=parse_q(args.q), angle_unit=args.angle_unit, length_unit=args.length_unit,
                           loads=[parse_load(t) for t in args.load or ()], payloads=payloads,
