@@ -42,8 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-from eqcheck.models.errors import InputError, OutputError, fmt
-from eqcheck.models.outfile import atomic_output, check_output_dir, make_output_dir
+from eqcheck.models.errors import InputError, fmt
+from eqcheck.models.outfile import atomic_output, check_output_file
 from eqcheck.models.simscape_m import DataFile, Entry, parse_datafile, read_text
 from eqcheck.models.simscape_xml import ImportXml, read_import_xml
 from eqcheck.models.transforms import axis_angle_to_mat, inertia_matrix, inertia_problem, rot_to_rotvec
@@ -977,13 +977,10 @@ def write_import(datafile: str | Path, *, xml=None, out_toml: str | Path, gravit
     if out.suffix.lower() != ".toml":
         raise InputError(str(out), "", "the output CAD parameter file must end in .toml")
     scen = out.with_name(out.stem + ".scenario.toml")
-    check_output_dir(out.parent)
-    for p in (out, scen):
-        if p.is_dir():
-            raise OutputError(p, "is a directory; give a file name")
+    for p in (out, scen):  # the folder must exist, as for every -o FILE (build, plot, report --json)
+        check_output_file(p)
     imp = read_simscape(datafile, xml=xml, gravity=gravity)
     cad, written = _cad_text(imp)
-    make_output_dir(out.parent)
     # both files are complete before either appears; the CAD file (validated first) is put in place first
     with atomic_output(scen, "w", newline="\n") as f_scen, atomic_output(out, "w", newline="\n") as f_cad:
         f_cad.write(cad)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import errno
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -154,11 +155,30 @@ def test_import_simscape_bad_output(places, capsys):
     (places / "adir.toml").mkdir()
     (places / "b.scenario.toml").mkdir()
     for out, why in (("adir.toml", "is a directory"), ("afile/x.toml", "is not a directory"),
-                     ("b.toml", "is a directory")):
+                     ("b.toml", "is a directory"), ("nodir/x.toml", "does not exist")):
         rc, _, err = _cli(["import-simscape", SIMSCAPE, "-o", places / out], capsys)
         assert rc == 2
         _one_line_error(err, "eqcheck import-simscape: error:", why)
-    assert not (places / "b.toml").exists()
+    assert not (places / "b.toml").exists() and not (places / "nodir").exists()
+
+
+def test_one_rule_for_output_paths(places, capsys, tmp_path):
+    """-o FILE (build, import-simscape, plot, report --json): its folder must exist, none is created; an output
+    folder (report -o, sweep -o, run --log-dir) is created with its parents (README, 'Output paths')."""
+    for argv, name in ((["build", PENDULUM, "-o"], "x.xml"), (["import-simscape", SIMSCAPE, "-o"], "x.toml")):
+        rc, _, err = _cli(argv + [places / "nodir" / name], capsys)
+        _one_line_error(err, "does not exist", "nodir")
+        assert rc == 2 and not (places / "nodir").exists()
+        (places / "nodir").mkdir()
+        rc, _, err = _cli(argv + [places / "nodir" / name], capsys)
+        assert rc == 0 and (places / "nodir" / name).is_file(), err
+        shutil.rmtree(places / "nodir")
+    sc = _scenario(tmp_path)
+    rc, _, err = _cli(["run", sc, "--duration", "0.05", "--log-dir", places / "new" / "logs"], capsys)
+    assert rc in (0, 1) and len(list((places / "new" / "logs").iterdir())) == 1, err
+    log = next((places / "new" / "logs").iterdir())
+    rc, _, err = _cli(["plot", log, "-o", places / "nodir2" / "p.png"], capsys)
+    assert rc == 2 and "does not exist" in err and not (places / "nodir2").exists()
 
 
 # -- a full disk --------------------------------------------------------------------------------------------

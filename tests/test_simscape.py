@@ -358,6 +358,7 @@ def test_real_without_xml_falls_back_to_the_naming_convention(crust, tmp_path):
 @real
 def test_real_xml_found_beside_the_data_file(crust, tmp_path):
     report, arm = crust
+    (tmp_path / "a").mkdir()  # an output file's folder must exist (as for every -o FILE)
     r = write_import(CRUST_M, out_toml=tmp_path / "a" / "b.toml")
     assert r.xml == str(CRUST_XML)
     assert any("found beside the data file" in n for n in r.notes)

@@ -205,7 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("build", help="write the MJCF of a CAD parameter file (or re-export an MJCF)",
                        description="Build the MuJoCo model (MJCF) of an arm from its CAD parameter file.")
     b.add_argument("model", help="CAD parameter file (.toml), MJCF (.xml) or URDF (.urdf)")
-    b.add_argument("-o", "--output", required=True, help="MJCF file to write")
+    b.add_argument("-o", "--output", required=True, help="MJCF file to write (into an existing folder)")
     b.add_argument("--timestep", type=float, default=0.001, help="simulation timestep in s (default 0.001)")
     b.set_defaults(func=cmd_build)
 

@@ -43,5 +43,5 @@ def register(sub) -> None:
     p.add_argument("--gravity", metavar="GX,GY,GZ",
                    help="gravity in the export's world axes, m/s^2 (default 0,0,-9.80665; SolidWorks models "
                         "are often Y-up: 0,-9.80665,0)")
-    p.add_argument("-o", "--output", required=True, help="CAD parameter file to write (.toml)")
+    p.add_argument("-o", "--output", required=True, help="CAD parameter file to write (.toml, into an existing folder)")
     p.set_defaults(func=cmd_import)
