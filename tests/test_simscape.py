@@ -625,6 +625,7 @@ def test_malformed_files_are_rejected_clearly(tmp_path, what, edit, marker, mess
     p = tmp_path / "bad_DataFile.m"
     p.write_text(text, encoding="utf-8")
     out = tmp_path / "out" / "arm.toml"
+    out.parent.mkdir()
     with pytest.raises(InputError) as e:
         write_import(p, out_toml=out)
     err = e.value

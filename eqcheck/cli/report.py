@@ -19,7 +19,8 @@ def register(subparsers) -> None:
                     "Exit 0 if every analytic case passes, 1 if one fails, 2 on bad input.")
     p.add_argument("scenario", nargs="*", help="scenario files (default: the shipped scenarios: the seed report's "
                                                "problems and the lecture's examples)")
-    p.add_argument("-o", "--output", required=True, metavar="DIR", help="directory to write the report into (created if missing)")
+    p.add_argument("-o", "--output", required=True, metavar="DIR",
+                   help="directory to write the report into (created if missing)")
     p.add_argument("--name", default="report.md", help="file name of the report in DIR (default report.md)")
     p.add_argument("--no-render", action="store_true", help="no pictures of the poses (no OpenGL needed)")
     p.add_argument("--no-plots", action="store_true", help="no drift plots")
