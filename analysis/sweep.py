@@ -1051,7 +1051,9 @@ def sweep(arm: ArmModel, spec: SweepSpec, *, chunk: int = DEFAULT_CHUNK, method:
     if client is not None:
         from distributed import as_completed
 
-        arm_f = client.scatter(arm, broadcast=True)
+        # a key of its own (hash=False): a hashed key is shared with a previous sweep of the same arm, whose
+        # release may still be in flight (its tasks then fail with "lost dependencies")
+        arm_f = client.scatter(arm, broadcast=True, hash=False)
         futures = {}
         for s0, s1 in spans:
             qc = poses(spec, s0, s1)
