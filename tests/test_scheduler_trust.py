@@ -17,6 +17,7 @@ import pytest
 distributed = pytest.importorskip("distributed")
 
 from arms import RR  # noqa: E402
+from clusters import local_cluster  # noqa: E402
 from eqcheck.analysis.sweep import check_remote_chunk, make_spec, sweep, tau_chunk  # noqa: E402
 from eqcheck.cli.main import main  # noqa: E402
 from eqcheck.cli.sweep import scheduler_security, scheduler_warning  # noqa: E402
@@ -72,8 +73,8 @@ def test_sweep_on_a_loopback_tls_cluster(arm_path, tmp_path, capsys):
     node = Security(tls_ca_file=pki["ca"], tls_scheduler_cert=pki["cert"], tls_scheduler_key=pki["key"],
                     tls_worker_cert=pki["cert"], tls_worker_key=pki["key"], tls_client_cert=pki["cert"],
                     tls_client_key=pki["key"], require_encryption=True)
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tls://",
-                                  host="127.0.0.1", security=node, dashboard_address=None) as cluster:
+    with local_cluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tls://",
+                       security=node) as cluster:
         address = cluster.scheduler_address
         assert address.startswith("tls://127.0.0.1:")
         tls = ["--tls-ca-file", pki["ca"], "--tls-cert", pki["cert"], "--tls-key", pki["key"]]
@@ -164,8 +165,8 @@ POISONS = {
 
 @pytest.fixture(scope="module")
 def local_client():
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp://",
-                                  host="127.0.0.1", dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+    with local_cluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp://") as cluster, \
+            distributed.Client(cluster) as client:
         yield client
 
 

@@ -18,6 +18,7 @@ from eqcheck.analysis.statics import tau_eq_jacobian, tau_eq_recursive
 from eqcheck.analysis.sweep import Payload, StaticKernel, make_spec, poses, sweep, tau_chunk
 from eqcheck.analysis.wrench import Load
 from arms import rated_rr
+from clusters import local_cluster
 from chains import make_case, random_q
 from eqcheck.models.errors import InputError
 from eqcheck.models.mjcf import load_arm
@@ -219,8 +220,7 @@ def test_dask_two_workers_equal_local(seed_arm):
     local = sweep(seed_arm, spec, chunk=7_000)
     cluster = client = None
     try:
-        cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                           dashboard_address=None)
+        cluster = local_cluster(n_workers=2, threads_per_worker=1, processes=True)
         client = distributed.Client(cluster)
         remote = sweep(seed_arm, spec, chunk=7_000, client=client)
         assert len(client.scheduler_info()["workers"]) == 2
