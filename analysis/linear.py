@@ -39,7 +39,7 @@ import numpy as np
 
 __all__ = [
     "INTEGRATORS", "Stability", "Fidelity", "Response", "classify", "integrator_key", "step_matrices",
-    "discrete_G", "discrete_response", "linear_response", "linear_responses", "mode_growth", "mode_phase",
+    "discrete_G", "discrete_response", "linear_response", "linear_responses", "response_stack", "mode_growth", "mode_phase",
     "fidelity",
     "continuous_response",
 ]
@@ -139,47 +139,53 @@ def step_matrices(Ms, Ks, h: float, integrator: str = "EULER"):
 
 
 def _propagate(Phi: np.ndarray, Gam: np.ndarray, nstep: int, nout: int) -> np.ndarray:
-    """First ``nout`` rows of S[k] = sum_{i<k} Phi^i Gam for k = 0..nstep: (n x nstep+1 x nout x m).
+    """First ``nout`` rows of S[k] = sum_{i<k} Phi^i Gam for k = 0..nstep, time last: (n x nout x m x nstep+1).
 
     Blocked: the first B = ceil(sqrt(nstep)) steps are stepped, then every later
     block of B steps is S[jB + i] = S[jB] + Phi^(jB) S[i], all blocks in one batched
-    product, so the cost in Python calls is ~2 sqrt(nstep), not nstep.
+    product, so the cost in Python calls is ~2 sqrt(nstep), not nstep. The product
+    writes each entry's time series contiguously into the result (no copy): what
+    `analysis.resolution.horizons` reads entry by entry.
     """
     n, s, m = Gam.shape
     dtype = np.result_type(Phi, Gam)
     if nstep == 0:
-        return np.zeros((n, 1, nout, m), dtype)
+        return np.zeros((n, nout, m, 1), dtype)
     B = max(1, int(math.ceil(math.sqrt(nstep))))
     J = -(-nstep // B)  # blocks of B steps: block j holds steps jB + 1 .. jB + B
     with np.errstate(all="ignore"):  # an unstable run may overflow to inf far beyond any horizon
-        head = np.zeros((n, B + 1, s, m), dtype)
-        x = head[:, 0]
-        for i in range(1, B + 1):
+        head = np.empty((n, B, s, m), dtype)  # S[1..B]
+        x = Gam
+        head[:, 0] = x
+        for i in range(1, B):
             x = Phi @ x + Gam
             head[:, i] = x
-        powers = np.empty((n, J, s, s), dtype)  # Phi^(jB)
-        bases = np.empty((n, J, s, m), dtype)  # S[jB]
+        powers = np.empty((n, nout, J, s), dtype)  # rows of Phi^(jB)
+        bases = np.empty((n, nout, m, J), dtype)  # S[jB]
         PB = np.linalg.matrix_power(Phi, B) if n else Phi
         P = np.broadcast_to(np.eye(s, dtype=dtype), (n, s, s))
         base = np.zeros((n, s, m), dtype)
+        last = head[:, B - 1]
         for j in range(J):
-            powers[:, j] = P
-            bases[:, j] = base
-            base = base + P @ head[:, B]
+            powers[:, :, j] = P[:, :nout]
+            bases[..., j] = base[:, :nout]
+            base = base + P @ last
             P = PB @ P
-        tail = np.swapaxes(head[:, 1:], 1, 2).reshape(n, 1, s, B * m)  # S[1..B] side by side
-        blk = (powers[:, :, :nout] @ tail).reshape(n, J, nout, B, m)
-        blk = blk + bases[:, :, :nout, None, :]
-        out = np.empty((n, J * B + 1, nout, m), dtype)
-        out[:, 0] = 0
-        out[:, 1:] = np.swapaxes(blk, 2, 3).reshape(n, J * B, nout, m)
-    return out[:, : nstep + 1]
+        out = np.empty((n, nout, m, J * B + 1), dtype)
+        out[..., 0] = 0
+        blk = out[..., 1:]
+        blk.shape = (n, nout, m, J, B)  # a view (raises rather than copy)
+        # S[jB + i + 1][a, b] = sum_c Phi^(jB)[a, c] S[i + 1][c, b], for every a, b at once
+        np.matmul(powers[:, :, None], np.swapaxes(head, 1, 3)[:, None], out=blk)
+        blk += bases[..., None]
+    return out[..., : nstep + 1]
 
 
 def discrete_G(Ms, Ks, h: float, nstep: int, integrator: str = "EULER") -> np.ndarray:
     """G (n x nstep+1 x nq x nq) with dq(k h) = G[k] dtau, from rest, stepped like the simulator.
 
-    Ms, Ks: (n x nq x nq). An unstable run may overflow to inf (or nan) long after any horizon.
+    Ms, Ks: (n x nq x nq). The array is a view of one laid out time last (n x nq x nq x
+    nstep+1, each entry's series contiguous). An unstable run may overflow to inf (or nan) long after any horizon.
     """
     Ms = np.asarray(Ms, float)
     Ks = np.asarray(Ks, float)
@@ -187,7 +193,7 @@ def discrete_G(Ms, Ks, h: float, nstep: int, integrator: str = "EULER") -> np.nd
     if nq == 0:
         return np.zeros((Ms.shape[0], nstep + 1, 0, 0))
     Phi, Gam = step_matrices(Ms, Ks, h, integrator)
-    return _propagate(Phi, Gam, nstep, nq)
+    return np.moveaxis(_propagate(Phi, Gam, nstep, nq), -1, 1)  # a view: each entry's series stays contiguous
 
 
 def discrete_response(M, K, h: float, nstep: int, integrator: str = "EULER") -> np.ndarray:
@@ -289,9 +295,33 @@ def classify(mu) -> tuple[str, float]:
     return "stable", growth
 
 
-def _stability(mu: np.ndarray) -> Stability:
-    kind, growth = classify(mu)
-    return Stability(kind, growth, tuple(complex(m) for m in mu))
+def _stabilities(mu: np.ndarray) -> list[Stability]:
+    """`classify` of every row of mu (n x nq, nq >= 1), as `Stability`: the same arithmetic, all cases at once."""
+    mu = np.asarray(mu, complex)
+    scale = np.maximum(np.max(np.abs(mu), axis=1), 1e-300)
+    grow = np.real(np.sqrt(-mu))
+    unstable = grow > np.sqrt(1e-9 * scale)[:, None]
+    growth = np.max(np.where(unstable, grow, -np.inf), axis=1).tolist()
+    zero = (np.any(np.abs(mu) <= (1e-9 * scale)[:, None], axis=1) | (scale <= 1e-12)).tolist()
+    out = []
+    for i, (u, z) in enumerate(zip(np.any(unstable, axis=1).tolist(), zero)):
+        kind = "unstable" if u else "marginal" if z else "stable"
+        out.append(Stability(kind, growth[i] if u else 0.0, tuple(mu[i].tolist())))
+    return out
+
+
+def _fidelities(mu: np.ndarray, h: float, nstep: int, integrator: str, growth: np.ndarray) -> list[Fidelity]:
+    """`fidelity` of every row of mu (n x nq) with its `mode_growth` rows: the represented cases at once."""
+    if nstep <= 0:
+        return [Fidelity(True, 1.0, 0.0, None, "") for _ in range(len(mu))]
+    excess = np.maximum(growth, 0.0) * nstep
+    k = np.argmax(excess, axis=1)
+    rows = np.arange(len(mu))
+    gain = np.exp(np.minimum(excess[rows, k], 700.0)).tolist()
+    mc = np.asarray(mu, complex)
+    freq = [float(np.sqrt(abs(mc[i, j]))) for i, j in enumerate(k.tolist())]  # a scalar's abs, as `fidelity`'s
+    return [Fidelity(True, g, f, None, "") if g <= SPURIOUS_GAIN
+            else fidelity(mu[i], h, nstep, integrator, growth=growth[i]) for i, (g, f) in enumerate(zip(gain, freq))]
 
 
 def linear_response(M, K, *, timestep: float, nstep: int, integrator: str = "EULER") -> Response:
@@ -302,20 +332,28 @@ def linear_response(M, K, *, timestep: float, nstep: int, integrator: str = "EUL
 
 def linear_responses(Ms, Ks, *, timestep: float, nstep: int, integrator: str = "EULER") -> list[Response]:
     """`linear_response` for a stack of cases with one grid and integrator. Ms, Ks: (n x nq x nq)."""
+    return response_stack(Ms, Ks, timestep=timestep, nstep=nstep, integrator=integrator)[0]
+
+
+def response_stack(Ms, Ks, *, timestep: float, nstep: int, integrator: str = "EULER") -> tuple[list[Response],
+                                                                                                 np.ndarray]:
+    """`linear_responses` and their G stacked (n x nstep+1 x nq x nq, `discrete_G`): each response's G is
+    one of its rows (a view), so the stack goes to `analysis.resolution.horizons` without a copy."""
     Ms = np.asarray(Ms, float)
     Ks = np.asarray(Ks, float)
     n, nq = Ms.shape[0], Ms.shape[-1]
     time = np.arange(nstep + 1) * timestep
     key = integrator_key(integrator)
     if nq == 0:
-        return [Response(time, np.zeros((nstep + 1, 0, 0)), Stability("marginal", 0.0, ()), key,
-                         Fidelity(True, 1.0, 0.0, None, "")) for _ in range(n)]
+        G = np.zeros((n, nstep + 1, 0, 0))
+        return [Response(time, G[i], Stability("marginal", 0.0, ()), key, Fidelity(True, 1.0, 0.0, None, ""))
+                for i in range(n)], G
     mu = np.linalg.eigvals(np.linalg.solve(Ms, Ks))  # (n x nq)
     G = discrete_G(Ms, Ks, timestep, nstep, key)
     growth = mode_growth(mu, timestep, key)  # (n x nq), one call for every case
-    phase = mode_phase(mu, timestep, key)
-    return [Response(time, G[i], _stability(mu[i]), key, fidelity(mu[i], timestep, nstep, key, growth=growth[i]),
-                     float(phase[i])) for i in range(n)]
+    phase = mode_phase(mu, timestep, key).tolist()
+    return [Response(time, G[i], st, key, fid, ph) for i, (st, fid, ph) in
+            enumerate(zip(_stabilities(mu), _fidelities(mu, timestep, nstep, key, growth), phase))], G
 
 
 # --------------------------------------------------------------------------------------

@@ -26,6 +26,7 @@ step k, and the check passes it while max_k |G[k] dtau|_inf <= tolerance. So:
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -66,6 +67,7 @@ class Horizon:
 SAMPLES_PER_TURN = 64  # the worst-direction figure samples the steps finely enough for this many per oscillation
 MAX_SAMPLES = 64  # ... but at most this many evenly spaced steps (plus the last TAIL and doubling ones)
 TAIL = 8
+CHUNK = 32  # cases per pass of `horizons` (work arrays of 32 x nt)
 
 
 def horizons(Gs: np.ndarray, time: np.ndarray, *, tolerances, floors, phases=None) -> list[Horizon]:
@@ -76,29 +78,62 @@ def horizons(Gs: np.ndarray, time: np.ndarray, *, tolerances, floors, phases=Non
     phases (n,) rad: the largest phase advance per step of each case's modes
     (`analysis.linear.mode_phase`), which sets how finely the worst-direction
     figure samples the steps (None: every step).
+
+    The round-off bound and the per-joint peaks are computed entry by entry over
+    every step (each G_ij's series is contiguous in `discrete_G`'s layout), `CHUNK`
+    cases at a time: the work arrays stay small and are reused (fresh memory is
+    what costs most here). Each case's figures depend on that case alone.
     """
     Gs = np.asarray(Gs, float)
-    n, nt = Gs.shape[:2]
+    n = Gs.shape[0]
+    if n > CHUNK:
+        tol, fl = np.asarray(tolerances, float).reshape(n), np.asarray(floors, float).reshape(n, -1)
+        return [h for k in range(0, n, CHUNK) for h in
+                horizons(Gs[k:k + CHUNK], time, tolerances=tol[k:k + CHUNK], floors=fl[k:k + CHUNK],
+                         phases=None if phases is None else list(phases)[k:k + CHUNK])]
+    nt = Gs.shape[1]
     nq = Gs.shape[-1]
     tol = np.asarray(tolerances, float).reshape(n)
     floors = np.asarray(floors, float).reshape(n, nq)
-    absG = np.abs(Gs)
-    with np.errstate(invalid="ignore"):
-        bound = np.max((absG @ floors[:, None, :, None])[..., 0], axis=-1, initial=0.0)  # (n x nt)
-    bound = np.where(np.isnan(bound), np.inf, bound)  # inf x 0: an overflowed step, beyond any horizon
-    ok = np.maximum.accumulate(bound, axis=1) <= FLOOR_SHARE * tol[:, None]
-    lasts = np.where(ok.all(axis=1), nt - 1, np.maximum(np.argmin(ok, axis=1) - 1, min(1, nt - 1)))
-    # per joint: the largest |G_ij| up to the horizon, all cases at once
-    within = np.arange(nt)[None, :, None] <= lasts[:, None, None]
-    peak = np.max(np.where(within, np.max(absG, axis=2), 0.0), axis=1)  # (n x nq)
+    series = np.moveaxis(Gs, 1, -1)  # (n x nq x nq x nt): G_ij(t) of every case
+    bound = np.zeros((n, nt))  # max_i sum_j |G_ij[k]| floor_j
+    peak_full = np.zeros((n, nq, nq))  # max_k |G_ij[k]| over the whole run
+    a = np.empty((n, nt))
+    row = np.empty((n, nt))
+    with np.errstate(invalid="ignore"):  # inf x 0: an overflowed step, beyond any horizon
+        for i in range(nq):
+            for j in range(nq):
+                np.abs(series[:, i, j], out=a)
+                np.max(a, axis=1, out=peak_full[:, i, j])
+                a *= floors[:, j, None]
+                if j:
+                    row += a
+                else:
+                    row, a = a, row
+            np.maximum(bound, row, out=bound)  # NaN propagates
+    bound[np.isnan(bound)] = np.inf
+    # the horizon ends before the first step whose bound exceeds the share (bound has no NaN: cumulative max)
+    beyond = ~(bound <= FLOOR_SHARE * tol[:, None])
+    first = np.argmax(beyond, axis=1)
+    lasts = np.where(beyond[np.arange(n), first], np.maximum(first - 1, min(1, nt - 1)), nt - 1)
+    # per joint: the largest |G_ij| up to the horizon (the whole run's unless the horizon is shorter)
+    peak = np.max(peak_full, axis=1, initial=0.0)  # (n x nq)
+    floor_drift = np.max(bound, axis=1, initial=0.0)
+    for c in np.flatnonzero(lasts < nt - 1):
+        peak[c] = np.max(np.abs(series[c, :, :, : lasts[c] + 1]), axis=(0, 2), initial=0.0)
+        floor_drift[c] = np.max(bound[c, : lasts[c] + 1], initial=0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         res = np.where(peak > 0, tol[:, None] / np.where(peak > 0, peak, 1.0), np.inf)
-    steps = [sampled_steps(int(lasts[i]), None if phases is None else float(phases[i])) for i in range(n)]
-    if nq == 2 and n:  # every case at once (`planar_radii`)
-        width = max(len(st) for st in steps)
-        index = np.array([np.pad(st, (0, width - len(st)), mode="edge") for st in steps])  # repeats are harmless
-        rows = Gs[np.arange(n)[:, None], index].reshape(n, width * nq, nq)
-        r, exact = planar_radii(rows)
+    steps = [_sampled(int(lasts[i]), None if phases is None else _stride(int(lasts[i]), float(phases[i])))
+             for i in range(n)]
+    if nq == 2 and n:  # every case at once (`planar_radii`), each on its own rows
+        counts = np.array([len(st) for st in steps])
+        width = int(counts.max())
+        index = np.array([np.pad(st, (0, width - len(st)), mode="edge") if len(st) < width else st
+                          for st in steps])
+        rows = Gs[np.arange(n)[:, None], index]  # (n x width x nq x nq)
+        rows[np.arange(width)[None, :] >= counts[:, None]] = 0.0  # padding: zero rows, inside every hull
+        r, exact = planar_radii(rows.reshape(n, width * nq, nq), counts=counts * nq)
         worst = [(tol[i] / r[i] if r[i] > 0 else math.inf, bool(exact[i])) for i in range(n)]
     else:
         worst = [worst_resolution(Gs[i, steps[i]], tol[i]) for i in range(n)]
@@ -106,7 +141,7 @@ def horizons(Gs: np.ndarray, time: np.ndarray, *, tolerances, floors, phases=Non
     for i in range(n):
         last = int(lasts[i])
         out.append(Horizon(last=last, seconds=float(time[last]), full=last == nt - 1,
-                           floor_drift=float(np.max(bound[i, : last + 1], initial=0.0)), resolution=res[i],
+                           floor_drift=float(floor_drift[i]), resolution=res[i],
                            resolution_worst=worst[i][0], exact=worst[i][1] and len(steps[i]) == last + 1))
     return out
 
@@ -114,8 +149,11 @@ def horizons(Gs: np.ndarray, time: np.ndarray, *, tolerances, floors, phases=Non
 DIRECTIONS = 48  # support directions of the planar figure
 
 
-def planar_radii(rows: np.ndarray, directions: int = DIRECTIONS) -> tuple[np.ndarray, np.ndarray]:
+def planar_radii(rows: np.ndarray, directions: int = DIRECTIONS, *, counts=None) -> tuple[np.ndarray, np.ndarray]:
     """`reach_radius` of many planar cases at once: (radius (n,), exact (n,)). rows (n x N x 2).
+
+    ``counts`` (n,): case i's rows are its first counts[i] (the rest zero rows of padding,
+    which change neither its hull nor its figure); all N by default.
 
     In whitened coordinates (where the rows are round, so that evenly spaced directions
     sample the hull evenly) the support points of conv{+-rows} in ``directions``
@@ -153,7 +191,7 @@ def planar_radii(rows: np.ndarray, directions: int = DIRECTIONS) -> tuple[np.nda
         reach = np.max(np.abs(np.einsum("nrk,nk->nr", R, normal)), axis=1)
     exact = flat | (np.isfinite(reach) & (reach <= 1 + 1e-9))
     for i in np.flatnonzero(~exact):
-        radius[i], exact[i] = reach_radius(R[i])
+        radius[i], exact[i] = reach_radius(R[i] if counts is None else R[i, : counts[i]])
     planar_radii.fallbacks = getattr(planar_radii, "fallbacks", 0) + int(np.sum(~exact))
     return radius, exact
 
@@ -167,12 +205,30 @@ def sampled_steps(last: int, phase: float | None) -> np.ndarray:
     samples per oscillation, at most `MAX_SAMPLES` of them. Fewer steps can only
     enlarge the set of passing errors: the figure stays an upper bound.
     """
-    if phase is None or last + 1 <= MAX_SAMPLES:
-        return np.arange(last + 1)
+    return _sampled(last, None if phase is None else _stride(last, phase))
+
+
+def _stride(last: int, phase: float) -> int | None:
+    """The stride of `sampled_steps` (None: every step)."""
+    if last + 1 <= MAX_SAMPLES:
+        return None
     stride = max(1, int(2 * math.pi / (SAMPLES_PER_TURN * phase))) if phase > 0 else 1
-    stride = max(stride, -(-(last + 1) // MAX_SAMPLES))
-    back = last - (2 ** np.arange(int(math.log2(last + 1)) + 1) - 1)
-    return np.unique(np.concatenate([np.arange(0, last + 1, stride), np.arange(max(0, last - TAIL), last + 1), back]))
+    return max(stride, -(-(last + 1) // MAX_SAMPLES))
+
+
+@functools.lru_cache(maxsize=256)
+def _sampled(last: int, stride: int | None) -> np.ndarray:
+    """`sampled_steps` by stride (cases share them: one array per (last, stride), read-only)."""
+    if stride is None:
+        out = np.arange(last + 1)
+    else:
+        keep = np.zeros(last + 1, bool)
+        keep[::stride] = True
+        keep[max(0, last - TAIL):] = True
+        keep[last - (2 ** np.arange(int(math.log2(last + 1)) + 1) - 1)] = True
+        out = np.flatnonzero(keep)
+    out.flags.writeable = False
+    return out
 
 
 def worst_resolution(G: np.ndarray, tolerance: float) -> tuple[float, bool]:

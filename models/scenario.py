@@ -182,15 +182,21 @@ def load_scenario(path: str | Path, *, overrides: dict | None = None, arm_loader
     overrides = {k: v for k, v in (overrides or {}).items() if v is not None}
 
     arms: dict[Path, ArmModel] = {}
+    found: dict[str, Path] = {}  # model path as written -> the file (looked up once per scenario)
+    reaches: dict[Path, float] = {}  # `arm_reach` of each arm, computed once
 
     def arm_for(r: Reader, key: str) -> tuple[Path, ArmModel]:
         rel = r.string(key)
-        p = (base / rel).resolve()
-        if not p.is_file():
-            what = "is a directory, not a file" if p.is_dir() else "not found"
-            raise r.error(key, f"model file {fmt(rel)} {what} (looked for {p})")
+        p = found.get(rel)
+        if p is None:
+            p = (base / rel).resolve()
+            if not p.is_file():
+                what = "is a directory, not a file" if p.is_dir() else "not found"
+                raise r.error(key, f"model file {fmt(rel)} {what} (looked for {p})")
+            found[rel] = p
         if p not in arms:
             arms[p] = arm_loader(p)
+            reaches[p] = arm_reach(arms[p])
         return p, arms[p]
 
     default_model = top.string("model", None)
@@ -250,7 +256,7 @@ def load_scenario(path: str | Path, *, overrides: dict | None = None, arm_loader
             name=name, model_path=mpath, q=q, gravity=cr.boolean("gravity", True), loads=tuple(loads),
             tau_claimed=tau_claimed, duration=float(opts["duration"]), timestep=float(opts["timestep"]),
             tolerance=float(opts["tolerance"]), description=cr.string("description", ""),
-            notes=_reach_notes(arm, loads, fields, u),
+            notes=_reach_notes(arm, loads, fields, u, reach=reaches[mpath]),
         ))
     return Scenario(Path(path), u.length, u.angle, tuple(cases), arms, name=top.string("name", ""),
                     description=top.string("description", ""), mass_unit=u.mass)
@@ -504,18 +510,20 @@ def arm_reach(arm: ArmModel) -> float:
     return reach
 
 
-def reach_warning(arm: ArmModel, body: str, point, *, where: str, length_unit: str = "m") -> str | None:
+def reach_warning(arm: ArmModel, body: str, point, *, where: str, length_unit: str = "m",
+                  reach: float | None = None) -> str | None:
     """A warning when ``point`` (3,) m in the frame of ``body`` (a body or part name) lies far beyond the arm.
 
     Far: more than `REACH_FACTOR` times `arm_reach` from the body's origin, i.e. outside
     every pose of the arm by at least its reach (a point in mm read as m, typically).
-    None when the point is plausible or None (the centre of mass).
+    None when the point is plausible or None (the centre of mass). ``reach``: `arm_reach` of ``arm`` when
+    already known.
     """
     if point is None:
         return None
     _, pos, rot = arm.locate(body)
     p = np.asarray(pos, float) + np.asarray(rot, float) @ np.asarray(point, float)
-    reach = max(arm_reach(arm), 1e-9)
+    reach = max(arm_reach(arm) if reach is None else reach, 1e-9)
     d = float(np.linalg.norm(p))
     if d <= REACH_FACTOR * reach:
         return None
@@ -526,10 +534,10 @@ def reach_warning(arm: ArmModel, body: str, point, *, where: str, length_unit: s
             f"check its unit (the length unit is {length_unit})")
 
 
-def _reach_notes(arm: ArmModel, loads, fields, u: _Units) -> tuple[str, ...]:
+def _reach_notes(arm: ArmModel, loads, fields, u: _Units, *, reach: float | None = None) -> tuple[str, ...]:
     out = []
     for ld, field in zip(loads, fields):
-        w = reach_warning(arm, ld.body, ld.point, where=field, length_unit=u.length)
+        w = reach_warning(arm, ld.body, ld.point, where=field, length_unit=u.length, reach=reach)
         if w:
             out.append(f"warning: {w}")
     return tuple(out)

@@ -15,9 +15,17 @@ _MISSING = object()
 MAX_NESTING = 32  # arrays, inline tables and tables inside each other: no parameter file needs more than 4
 
 
+_LAST: list = [None, None]  # the last file parsed: (its bytes, its table); see `load_toml`
+
+
 def load_toml(path: str | Path) -> dict:
     """Parse a TOML file (UTF-8, a leading byte-order mark allowed); a missing file, bad syntax or nesting
-    deeper than `MAX_NESTING` is an InputError."""
+    deeper than `MAX_NESTING` is an InputError.
+
+    The last file parsed is remembered with its bytes: reading the same file again with the same bytes
+    (the CLI tells a scenario from a model file, then reads it) returns the same table without parsing
+    it again. Callers only read the table.
+    """
     p = Path(path)
     problem = not_a_file(p)  # also before opening: a FIFO would block the read forever
     if problem is not None:
@@ -26,6 +34,9 @@ def load_toml(path: str | Path) -> dict:
         raw = p.read_bytes()
     except OSError as e:
         raise InputError(str(p), "", f"cannot read the file: {e.strerror or e}") from None
+    key = raw  # the table depends on the bytes only
+    if _LAST[0] == key:
+        return _LAST[1]
     try:
         # utf-8-sig: a byte-order mark (Windows editors write one) is not part of the text; TOML is UTF-8
         data = tomllib.loads(raw.decode("utf-8-sig"))
@@ -40,20 +51,23 @@ def load_toml(path: str | Path) -> dict:
     if where is not None:
         raise InputError(str(p), where, f"nested too deeply for a parameter file (more than {MAX_NESTING} levels of "
                                         "arrays or tables)")
+    _LAST[:] = [key, data]
     return data
 
 
 def _too_deep(data) -> str | None:
     """The path of the first value nested deeper than `MAX_NESTING`, or None (iterative: no recursion)."""
+    containers = (dict, list)
     stack = [(data, "", 0)]
-    while stack:
+    while stack:  # only tables and arrays are visited: a number or string cannot be too deep by itself
         value, path, depth = stack.pop()
-        if depth > MAX_NESTING and isinstance(value, (dict, list)):
+        if depth > MAX_NESTING:
             return path
         if isinstance(value, dict):
-            stack.extend((v, f"{path}.{k}" if path else str(k), depth + 1) for k, v in value.items())
-        elif isinstance(value, list):
-            stack.extend((v, f"{path}[{i}]", depth + 1) for i, v in enumerate(value))
+            stack.extend((v, f"{path}.{k}" if path else str(k), depth + 1) for k, v in value.items()
+                         if isinstance(v, containers))
+        else:
+            stack.extend((v, f"{path}[{i}]", depth + 1) for i, v in enumerate(value) if isinstance(v, containers))
     return None
 
 
@@ -167,15 +181,31 @@ def check_number(file: str, field: str, v, *, positive=False, nonnegative=False,
     return x
 
 
+def _limit(kind: str) -> float:
+    """The SI bound of ``kind`` (`models.bounds.LIMITS`)."""
+    from eqcheck.models.bounds import LIMITS
+
+    return LIMITS[kind][0]
+
+
 def check_vector(file: str, field: str, v, n: int | None, *, nonzero=False,
                  bound: tuple[str, float] | None = None) -> tuple[float, ...]:
     if not isinstance(v, list):
         raise InputError(file, field, f"must be an array of {n or 'some'} numbers, got {fmt(v)}")
     if n is not None and len(v) != n:
         raise InputError(file, field, f"must have {n} values, got {len(v)}: {fmt(v)}")
+    limit, scale = (None, 1.0) if bound is None else (_limit(bound[0]), bound[1])
     out = []
     for i, x in enumerate(v):
-        out.append(check_number(file, f"{field}[{i}]", x, bound=bound))
+        if x.__class__ is float or x.__class__ is int:  # the common case, checked inline (bool is not int here)
+            try:
+                f = float(x)
+            except OverflowError:
+                f = math.inf
+            if math.isfinite(f) and (limit is None or abs(f * scale) <= limit):
+                out.append(f)
+                continue
+        out.append(check_number(file, f"{field}[{i}]", x, bound=bound))  # says why it is refused
     if nonzero and not any(out):
         raise InputError(file, field, f"must not be the zero vector, got {fmt(v)}")
     return tuple(out)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import os
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,8 +30,8 @@ from eqcheck.sim import mujoco_warnings
 from eqcheck.sim.model import CheckModel, prepare
 from eqcheck.sim.rollout import (CONTROL_SPEC, STATE_SPEC, segment_steps, simulate_batch,  # noqa: F401
                                  simulate_steps, trajectories)
-from eqcheck.analysis.linear import Response, Stability, linear_response, linear_responses
-from eqcheck.analysis.resolution import Horizon, horizons
+from eqcheck.analysis.linear import Response, Stability, linear_response, response_stack
+from eqcheck.analysis.resolution import CHUNK as HORIZON_CHUNK, Horizon, horizons
 from eqcheck.analysis.roundoff import relative_difference, torque_magnitudes
 from eqcheck.sim.verdict import Verdict, judge
 from eqcheck.sim.wrenches import generalized_load, xfrc_applied
@@ -41,6 +42,7 @@ LOG_FRAME_BYTES = 600  # per logged frame and (1 + nq): the log's messages and t
 #                        53 MB for the seed report logged at every step: 40,020 frames, nq = 2)
 AUTO_LOG_FRAMES = 64  # frames per run a --log-every auto log keeps, at most (25 evenly spaced + the head)
 RESPONSE_CHUNK = 256  # cases per batched linear response (`_responses`)
+PIPELINE_CASES = 64  # cases per rollout batch: a batch is judged while the next one is simulated
 
 
 @dataclass(frozen=True)
@@ -434,9 +436,9 @@ def check_cost(items: list[_Prepared], *, log_every=None) -> CheckCost:
     Per run of nstep steps: q, qdot and drift (nt x 3 nq) and the states' times; per group of
     runs rolled out together, the rollout's segment buffers (`sim.rollout`: states, sensor data, the input and the
     columns taken from them, for at most `sim.rollout.SEGMENT_BYTES` worth of steps; the whole
-    run for a model that could have constraints); per case G(t) (nt x nq x nq), plus the
-    batched response's complex work arrays (computed while the rollout runs: both are alive
-    at once); the log's frames (`LOG_FRAME_BYTES` x (1 + nq) each).
+    run for a model that could have constraints); G(t) (nt x nq x nq per case) of the
+    `PIPELINE_CASES` cases of one rollout batch (computed while it is simulated, dropped once it
+    is judged) and the horizons' work arrays; the log's frames (`LOG_FRAME_BYTES` x (1 + nq) each).
     A duration / timestep beyond `MAX_STEPS` is a cost beyond any limit (never
     converted to an int).
     """
@@ -457,7 +459,7 @@ def check_cost(items: list[_Prepared], *, log_every=None) -> CheckCost:
         case_bytes = {
             "states": 0,
             "runs": 8 * nruns * nt * (3 * nq + 1),
-            "responses": 8 * nt * nq * nq,
+            "responses": 0,  # per batch, below
             "log": 0,
         }
         if log_every is not None:
@@ -476,12 +478,14 @@ def check_cost(items: list[_Prepared], *, log_every=None) -> CheckCost:
         seg = segment_steps(m, nb, nstep)
         parts["states"] = max(parts["states"], 8 * nb * seg * (nstate + 2 * nq))
         parts["controls"] = max(parts["controls"], 8 * nb * seg * ncontrol)
-    # the batched discrete propagation's work arrays (two more of G's size) of up to RESPONSE_CHUNK cases at once
+    # G (nt x nq x nq per case) of one rollout batch at a time (a batch's responses go once it is judged), and
+    # the horizons' work arrays (three of CHUNK x nt)
     grids: dict[tuple, int] = {}
     for it in items:
         key = (it.arm.nq, max(1, int(round(it.case.duration / it.case.timestep))) + 1)
-        grids[key] = min(grids.get(key, 0) + 1, RESPONSE_CHUNK)
-    parts["responses"] += max((16 * n * nt * nq * nq for (nq, nt), n in grids.items()), default=0)
+        grids[key] = min(grids.get(key, 0) + 1, PIPELINE_CASES)
+    parts["responses"] = max((8 * n * nt * nq * nq + 24 * min(n, HORIZON_CHUNK) * nt for (nq, nt), n in grids.items()),
+                             default=0)
     return CheckCost(steps_total, int(sum(parts.values())), parts, worst)
 
 
@@ -538,8 +542,9 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
         jobs.append((i, "analytic", it.tau_eq))
         if it.case.tau_claimed is not None:
             jobs.append((i, "claimed", np.asarray(it.case.tau_claimed, float)))
-    # group by model signature and step count so that one rollout takes each group
-    groups: dict[tuple, list[int]] = {}
+    # group by model signature and step count so that one rollout takes each group, then split each group into
+    # batches of up to PIPELINE_CASES cases (a case's runs together): one rollout per batch
+    groups: dict[tuple, dict[int, list[int]]] = {}
     ctrls, sats = [], []
     for k, (i, label, tau) in enumerate(jobs):
         c, s = controls_for(items[i].cm, tau)
@@ -547,27 +552,46 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
         sats.append(s)
         it = items[i]
         nstep = max(1, int(round(it.case.duration / it.case.timestep)))
-        key = (id(it.cm.model), nstep, it.case.timestep)
-        groups.setdefault(key, []).append(k)
-    # the simulation runs in the background (MuJoCo releases the GIL) while the linear responses and the
-    # horizons, which depend on the cases only, are computed here: a core that would wait is used
-    from concurrent.futures import ThreadPoolExecutor
+        groups.setdefault((id(it.cm.model), nstep, it.case.timestep), {}).setdefault(i, []).append(k)
+    batches = []  # (nstep, timestep, case indices, job indices)
+    for (_, nstep, h), by_case in groups.items():
+        cases = list(by_case)
+        for a in range(0, len(cases), PIPELINE_CASES):
+            part = cases[a:a + PIPELINE_CASES]
+            batches.append((nstep, h, part, [k for i in part for k in by_case[i]]))
+    with mujoco_warnings.captured():  # before the rollouts start: the warning handler is global to the process
+        residuals = _residuals(items, jobs, ctrls)
+    # the batches are simulated one after the other in the background (MuJoCo releases the GIL) while each
+    # batch's linear responses and horizons, which depend on the cases only, are computed here and its runs are
+    # judged as soon as it is simulated: the cores that would wait for the last rollout are used
+    futures = [_Future() for _ in batches]
+    cancel = threading.Event()  # the caller stopped waiting (an exception, Ctrl-C): no further batch
+
+    def simulate_all():
+        for b, ((nstep, _, _, ks), fut) in enumerate(zip(batches, futures)):
+            try:
+                if cancel.is_set():
+                    raise RuntimeError("cancelled")
+                fut.set(_simulate_group([items[jobs[k][0]] for k in ks], [ctrls[k] for k in ks], nstep,
+                                        use_rollout=use_rollout, nthread=nthread))
+            except BaseException as e:  # raised again in the caller's thread, for this batch and every later one
+                for f in futures[b:]:
+                    f.fail(e)
+                return
 
     breaks: dict[int, mujoco_warnings.Stop] = {}  # job: where MuJoCo stopped simulating it as asked
     warned: dict[int, list[str]] = {}  # case: notes on MuJoCo's warnings, once each
-    with ThreadPoolExecutor(1) as pool:
-        sims = [(ks, h, pool.submit(_simulate_group, [items[jobs[k][0]] for k in ks], [ctrls[k] for k in ks], nstep,
-                                    use_rollout=use_rollout, nthread=nthread))
-                for (_, nstep, h), ks in groups.items()]
-        responses, hzs = _responses(items)
-        times: dict[tuple, np.ndarray] = {}
-        for i, it in enumerate(items):
-            nt = max(1, int(round(it.case.duration / it.case.timestep))) + 1
-            grid = (nt, it.case.timestep)
-            if grid not in times:
-                times[grid] = np.arange(nt) * it.case.timestep
-        traj: dict[int, tuple] = {}  # job -> (q, qdot, drift) (nt x nq each), views into one array per group
-        for ks, h, fut in sims:
+    times: dict[tuple, np.ndarray] = {}
+    runs: dict[tuple[int, str], Run] = {}
+    stability: dict[int, Stability] = {}
+    worker = threading.Thread(target=simulate_all, name="eqcheck-rollout", daemon=True)
+    worker.start()
+    try:
+        for (nstep, h, part, ks), fut in zip(batches, futures):
+            responses, hzs = _responses(items, part)
+            if (nstep, h) not in times:
+                times[(nstep, h)] = np.arange(nstep + 1) * h
+            time = times[(nstep, h)]
             Q, V, T, messages = fut.result()
             m0 = items[jobs[ks[0]][0]].model
             names = [mujoco.mj_id2name(m0, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"#{a}" for a in range(m0.nu)]
@@ -586,27 +610,28 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
                     V[n, breaks[k].step + 1:] = np.nan
             D = Q - np.array([items[jobs[k][0]].q_sim for k in ks], float).reshape(len(ks), 1, -1)
             for n, k in enumerate(ks):
-                traj[k] = (Q[n], V[n], D[n])
-    with mujoco_warnings.captured():  # after the rollouts: the handler is global; the runs report MuJoCo's warnings
-        residuals = _residuals(items, jobs, ctrls)
-    runs: dict[tuple[int, str], Run] = {}
-    for k, (i, label, tau) in enumerate(jobs):
-        it = items[i]
-        q, qdot, drift = traj[k]
-        time = times[(len(q), it.case.timestep)]
-        extra = [str(x) for x in sats[k]]
-        stopped = None
-        if k in breaks:
-            stopped = (breaks[k].step * it.case.timestep,
-                       f"MuJoCo stopped simulating the case at t = {breaks[k].step * it.case.timestep:.6g} s "
-                       f"({breaks[k].what}): the run diverged")
-        effort = np.broadcast_to(joint_effort(it.cm, ctrls[k]), q.shape)  # constant: one row, read-only
-        verdict = judge(time=time, drift=drift, response=responses[i], horizon=hzs[i], tolerance=it.case.tolerance,
-                        tau_scale=it.tau_scale, linear_size=linear_size(it.arm, it.case.tolerance),
-                        residual=residuals[k], residual_floor=it.tau_floor, extra_reasons=extra, stopped=stopped,
-                        joint_names=it.arm.joint_names, joint_units=[j.unit for j in it.arm.joints])
-        runs[(i, label)] = Run(label, tuple(map(float, tau)), tuple(map(float, ctrls[k])), time, q, qdot, effort,
-                               drift, verdict, tuple(str(x) for x in sats[k]), tuple(sats[k]))
+                i, label, tau = jobs[k]
+                it = items[i]
+                q, qdot, drift = Q[n], V[n], D[n]
+                extra = [str(x) for x in sats[k]]
+                stopped = None
+                if k in breaks:
+                    stopped = (breaks[k].step * it.case.timestep,
+                               f"MuJoCo stopped simulating the case at t = {breaks[k].step * it.case.timestep:.6g} s "
+                               f"({breaks[k].what}): the run diverged")
+                effort = np.broadcast_to(joint_effort(it.cm, ctrls[k]), q.shape)  # constant: one row, read-only
+                verdict = judge(time=time, drift=drift, response=responses[i], horizon=hzs[i],
+                                tolerance=it.case.tolerance, tau_scale=it.tau_scale,
+                                linear_size=linear_size(it.arm, it.case.tolerance), residual=residuals[k],
+                                residual_floor=it.tau_floor, extra_reasons=extra, stopped=stopped,
+                                joint_names=it.arm.joint_names, joint_units=[j.unit for j in it.arm.joints])
+                runs[(i, label)] = Run(label, tuple(map(float, tau)), tuple(map(float, ctrls[k])), time, q, qdot,
+                                       effort, drift, verdict, tuple(extra), tuple(sats[k]))
+            stability.update((i, responses[i].stability) for i in part)  # G of the batch goes with its responses
+            del responses, hzs, Q, V, T, D
+    finally:
+        cancel.set()
+        worker.join()
     results = []
     for i, it in enumerate(items):
         diff = mujoco_difference(it)
@@ -619,8 +644,31 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
         if at_limit:
             notes.append(f"pose at the joint limit of {at_limit}: limits are off for the check, so the limit "
                          "cannot hold a wrong torque")
-        results.append(_result(it, responses[i].stability, runs[(i, "analytic")], runs.get((i, "claimed")), notes))
+        results.append(_result(it, stability[i], runs[(i, "analytic")], runs.get((i, "claimed")), notes))
     return results
+
+
+class _Future:
+    """The result of one background rollout, or its exception (raised in the thread that waits)."""
+
+    def __init__(self):
+        self._done = threading.Event()
+        self._value = None
+        self._error: BaseException | None = None
+
+    def set(self, value) -> None:
+        self._value = value
+        self._done.set()
+
+    def fail(self, error: BaseException) -> None:
+        self._error = error
+        self._done.set()
+
+    def result(self):
+        self._done.wait()
+        if self._error is not None:
+            raise self._error
+        return self._value
 
 
 def _note_stops(ks, jobs, timestep, stops, rest, breaks, warned) -> None:
@@ -665,11 +713,12 @@ def _simulate_group(its: list[_Prepared], ctrls, nstep: int, *, use_rollout: boo
     return Q, V, T, per_run
 
 
-def _responses(items: list[_Prepared]) -> tuple[dict[int, Response], dict[int, Horizon]]:
-    """The linear drift response and the horizon of every case, batched over cases with the same size, time
-    grid and integrator."""
+def _responses(items: list[_Prepared], which=None) -> tuple[dict[int, Response], dict[int, Horizon]]:
+    """The linear drift response and the horizon of the cases ``which`` (indices into ``items``; all by
+    default), batched over cases with the same size, time grid and integrator."""
     groups: dict[tuple, list[int]] = {}
-    for i, it in enumerate(items):
+    for i in range(len(items)) if which is None else which:
+        it = items[i]
         nstep = max(1, int(round(it.case.duration / it.case.timestep)))
         groups.setdefault((it.arm.nq, nstep, it.case.timestep, _integrator_name(it.model)), []).append(i)
     out: dict[int, Response] = {}
@@ -677,11 +726,10 @@ def _responses(items: list[_Prepared]) -> tuple[dict[int, Response], dict[int, H
     for (nq, nstep, h, integrator), idx in groups.items():
         for k in range(0, len(idx), RESPONSE_CHUNK):  # bounded memory: G is (n x nt x nq x nq)
             chunk = idx[k:k + RESPONSE_CHUNK]
-            rs = linear_responses(np.array([items[i].M for i in chunk]), np.array([items[i].K_sim for i in chunk]),
-                                  timestep=h, nstep=nstep, integrator=integrator)
+            rs, G = response_stack(np.array([items[i].M for i in chunk]), np.array([items[i].K_sim for i in chunk]),
+                                   timestep=h, nstep=nstep, integrator=integrator)
             out.update(zip(chunk, rs))
-            hs = horizons(np.array([r.G for r in rs]).reshape(len(chunk), nstep + 1, nq, nq), rs[0].time,
-                          tolerances=[items[i].case.tolerance for i in chunk],
+            hs = horizons(G, rs[0].time, tolerances=[items[i].case.tolerance for i in chunk],
                           floors=np.array([items[i].tau_floor for i in chunk]).reshape(len(chunk), nq),
                           phases=[r.phase for r in rs])
             hz.update(zip(chunk, hs))

@@ -141,21 +141,22 @@ def judge(
     (after it, round-off of an unstable pose, or an integrator's own instability, can have
     grown that far; the run's notes say where it stopped).
     """
-    absd = np.where(np.isfinite(drift), np.abs(drift), np.inf)  # a diverged state counts as infinite drift
+    drift = np.asarray(drift, float)
+    worst = _row_max(drift)  # (nt,) max_j |drift_j|, inf where a state is not finite (a diverged run)
     nt = len(time)
     last = min(horizon.last, nt - 1)
-    window = absd[: last + 1]
-    max_drift = float(window.max()) if window.size else 0.0
-    implied = implied_torque_error(response.G[: last + 1], drift[: last + 1])
+    max_drift = float(worst[: last + 1].max()) if drift[: last + 1].size else 0.0
+    implied = _implied(response.G[: last + 1], drift[: last + 1], worst[: last + 1])
     fid = response.fidelity
     represented = fid is None or fid.represented
     fails = list(extra_reasons)
     if stopped is not None and stopped[0] <= horizon.seconds:  # later, round-off alone can have grown that far
         fails.append(stopped[1])
-    diverged = not np.all(np.isfinite(drift[: last + 1]))
+    diverged = max_drift == math.inf  # some state within the horizon is not finite
     if diverged and represented:
         fails.append("the simulation diverged (non-finite state)")
     if max_drift > tolerance:
+        window = np.where(np.isfinite(drift[: last + 1]), np.abs(drift[: last + 1]), np.inf)
         j = int(np.argmax(window.max(axis=0)))
         name = joint_names[j] if joint_names is not None else f"joint #{j}"
         unit = f" {joint_units[j]}" if joint_units is not None else ""
@@ -197,7 +198,7 @@ def judge(
     return Verdict(
         verdict=state,
         max_drift=max_drift,
-        max_drift_full=float(absd.max()) if absd.size else 0.0,
+        max_drift_full=float(worst.max()) if drift.size else 0.0,
         final_drift=tuple(float(x) for x in drift[-1]),
         horizon=horizon.seconds,
         resolution=tuple(float(x) * grow for x in horizon.resolution),
@@ -228,11 +229,32 @@ def implied_torque_error(G: np.ndarray, drift: np.ndarray) -> np.ndarray:
     Only the leading samples where the drift is still small (``LINEAR_DRIFT``) are
     fitted: further out an unstable pose's drift is no longer linear in dtau.
     """
+    drift = np.asarray(drift, float)
+    return _implied(G, drift, _row_max(drift))
+
+
+def _row_max(drift: np.ndarray) -> np.ndarray:
+    """max_j |drift[k, j]| per step (nt,), inf where any entry is not finite; 0 without joints."""
+    nt = drift.shape[0]
+    nq = drift.shape[1] if drift.ndim == 2 else 0
+    if nq == 0:
+        return np.zeros(nt)
+    out = np.abs(drift[:, 0])
+    for j in range(1, nq):
+        np.maximum(out, np.abs(drift[:, j]), out=out)  # NaN propagates
+    out[~np.isfinite(out)] = np.inf
+    return out
+
+
+def _implied(G: np.ndarray, drift: np.ndarray, worst: np.ndarray) -> np.ndarray:
+    """`implied_torque_error` with ``worst`` = `_row_max` of ``drift``."""
     nq = drift.shape[1] if drift.ndim == 2 else 0
     if nq == 0 or not np.all(np.isfinite(drift[:2])):
         return np.full(nq, np.nan)
-    small = np.maximum.accumulate(np.max(np.abs(np.nan_to_num(drift, nan=np.inf)), axis=1)) <= LINEAR_DRIFT
-    n = max(int(np.sum(small)), min(3, len(drift)))
+    large = ~(worst <= LINEAR_DRIFT)  # the fit stops before the first large (or non-finite) drift
+    first = int(np.argmax(large)) if len(large) else 0
+    small = first if len(large) and large[first] else len(large)
+    n = max(small, min(3, len(drift)))
     A = G[:n].reshape(-1, nq)
     b = drift[:n].reshape(-1)
     if not np.any(A) or not np.all(np.isfinite(A)):

@@ -27,10 +27,17 @@ def xfrc_applied(model: mujoco.MjModel, data: mujoco.MjData, loads: tuple[Load, 
     out = np.zeros((model.nbody, 6))
     for ld, p_world in zip(loads, load_points_world(model, data, loads, body_id=body_id)):
         b = int(body_id[ld.body])
-        f = np.asarray(ld.force)
-        out[b, :3] += f
-        out[b, 3:] += np.cross(p_world - data.xipos[b], f) + np.asarray(ld.moment)
+        out[b, :3] += ld.force
+        out[b, 3:] += _cross(p_world - data.xipos[b], ld.force) + np.asarray(ld.moment)
     return out
+
+
+def _cross(a, b) -> np.ndarray:
+    """a x b of two 3-vectors: `numpy.cross`'s arithmetic (each product rounded, then the difference), without
+    its overhead for one pair."""
+    a0, a1, a2 = a.tolist() if isinstance(a, np.ndarray) else a
+    b0, b1, b2 = b.tolist() if isinstance(b, np.ndarray) else b
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def load_points_world(model: mujoco.MjModel, data: mujoco.MjData, loads: tuple[Load, ...], *, body_id

@@ -148,8 +148,10 @@ def cmd_run(args) -> int:
             path = write_log(results, scenario=sc, log_dir=Path(args.log_dir), decimate=args.log_every)
             results = [r.with_log(str(path)) for r in results]
         failed |= not all(r.passed for r in results)  # a fail or an undecided case
-        cases.extend(r.to_json() for r in results)
-        tables.append(case_table(sc, results))
+        if args.json:
+            cases.extend(r.to_json() for r in results)
+        else:
+            tables.append(case_table(sc, results))
     if args.json:
         out = {**_header(scenarios), "summary": run_summary(cases), "cases": cases}
         print(json.dumps(out, indent=1, allow_nan=False))
@@ -311,6 +313,16 @@ def _attach_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
+def _blas_one_thread(command: str) -> None:
+    """OpenBLAS (numpy's, scipy's) on one thread, unless the user chose: eqcheck's matrices are nq x nq, too
+    small for BLAS threads to help, and OpenBLAS's threads spin on the cores after each call, taking them from
+    MuJoCo's rollout threads (measured: the verdict's linear responses of 256 cases 3x slower, beside a rollout
+    that then ran slower too). Before numpy is imported (the parser imports neither numpy nor MuJoCo).
+    The sweep (`eqcheck.cli.sweep`) keeps the default: its own threads do its work."""
+    if command != "sweep" and "numpy" not in sys.modules:
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
 def _headless() -> None:
     """This process never draws with OpenGL (pictures are made in a child process, `eqcheck.report.render`, with
     its own MUJOCO_GL): MuJoCo is imported without a GL backend (no GLFW import and library search, ~60 ms of
@@ -332,6 +344,7 @@ def main(argv=None) -> int:
     except BrokenPipeError:
         return _closed_pipe()
     _headless()
+    _blas_one_thread(args.command)
     previous = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _on_sigterm)

@@ -1,0 +1,237 @@
+"""The fast paths of issue 15 against their definitions: the same figures, bit for bit where the arithmetic is
+the same, and never a laxer verdict.
+
+* `analysis.resolution.horizons` (entry by entry, in chunks of cases) against the definition written out plainly:
+  the round-off bound max_i sum_j |G_ij[k]| floor_j over every step, the horizon before the first step beyond
+  the share, the per-joint peaks up to it, the worst direction on the sampled steps; stable, unstable (short
+  horizons) and overflowed responses;
+* `analysis.linear.discrete_G` (written time last) against plain stepping of the integrator;
+* the batched stability and fidelity against `classify` and `fidelity` case by case;
+* `sim.verdict.implied_torque_error` against its definition (non-finite drift, large drift);
+* the check in pipelined batches (`sim.check.PIPELINE_CASES`) against one batch;
+* the scenario reader's shortcuts (one parse per file's bytes, numbers checked inline) against the slow path.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from eqcheck.analysis import linear, resolution
+from eqcheck.analysis.resolution import FLOOR_SHARE, reach_radius, sampled_steps
+
+
+def random_cases(n, nq, seed, *, unstable=0.3):
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(n, nq, nq))
+    Ms = A @ np.swapaxes(A, 1, 2) + nq * np.eye(nq)
+    B = rng.normal(size=(n, nq, nq))
+    Ks = B @ np.swapaxes(B, 1, 2) * rng.uniform(1, 50, (n, 1, 1))
+    flip = rng.uniform(size=n) < unstable
+    Ks[flip] *= -rng.uniform(20, 400, (flip.sum(), 1, 1))  # unstable poses: short horizons, overflow at the end
+    floors = 10.0 ** rng.uniform(-17, -13, (n, nq))
+    tols = 10.0 ** rng.uniform(-8, -4, n)
+    return Ms, Ks, floors, tols
+
+
+def reference_horizon(G, time, tol, floor, phase):
+    """The definition, one case at a time, with plain numpy (G: nt x nq x nq)."""
+    nt, nq = G.shape[0], G.shape[-1]
+    with np.errstate(invalid="ignore"):
+        bound = np.array([np.max(np.abs(G[k]) @ floor) for k in range(nt)])
+    bound = np.where(np.isnan(bound), np.inf, bound)
+    last = nt - 1
+    for k in range(nt):
+        if not bound[k] <= FLOOR_SHARE * tol:
+            last = max(k - 1, min(1, nt - 1))
+            break
+    peak = np.max(np.abs(G[: last + 1]), axis=(0, 1))
+    with np.errstate(divide="ignore"):
+        res = np.where(peak > 0, tol / np.where(peak > 0, peak, 1.0), np.inf)
+    steps = sampled_steps(last, phase)
+    rows = G[steps].reshape(-1, nq)
+    r, exact = reach_radius(rows)
+    worst = tol / r if r > 0 else math.inf
+    return last, res, worst, exact and len(steps) == last + 1, float(np.max(bound[: last + 1]))
+
+
+@pytest.mark.parametrize("nq, integrator", [(1, "EULER"), (2, "EULER"), (2, "RK4"), (3, "IMPLICITFAST")])
+def test_horizons_equal_the_definition(nq, integrator, monkeypatch):
+    n, nstep, h = 40, 700, 0.004
+    Ms, Ks, floors, tols = random_cases(n, nq, seed=nq)
+    rs, G = linear.response_stack(Ms, Ks, timestep=h, nstep=nstep, integrator=integrator)
+    phases = [r.phase for r in rs]
+    monkeypatch.setattr(resolution, "CHUNK", 7)  # several chunks, the last one short
+    got = resolution.horizons(G, rs[0].time, tolerances=tols, floors=floors, phases=phases)
+    short = 0
+    for i, hz in enumerate(got):
+        last, res, worst, exact, floor_drift = reference_horizon(np.asarray(G[i]), rs[0].time, tols[i], floors[i],
+                                                                 phases[i])
+        assert hz.last == last and hz.full == (last == nstep)
+        short += not hz.full
+        assert np.array_equal(hz.resolution, res)
+        # the worst direction: the same figure (exact hulls agree to round-off, bounds equal)
+        assert hz.resolution_worst == pytest.approx(worst, rel=1e-12) and hz.exact == exact
+        assert hz.floor_drift == pytest.approx(floor_drift, rel=1e-15, abs=0)
+    assert short >= 3, "unstable cases with a horizon shorter than the run"
+    # chunking changes nothing
+    monkeypatch.setattr(resolution, "CHUNK", 1000)
+    whole = resolution.horizons(G, rs[0].time, tolerances=tols, floors=floors, phases=phases)
+    for a, b in zip(got, whole):
+        assert (a.last, a.floor_drift, a.resolution_worst, a.exact) == (b.last, b.floor_drift, b.resolution_worst,
+                                                                        b.exact)
+        assert np.array_equal(a.resolution, b.resolution)
+
+
+def test_horizons_negative_control():
+    """A response one step longer at the horizon's edge changes the horizon: the comparison can fail."""
+    Ms, Ks, floors, tols = random_cases(6, 2, seed=9, unstable=1.0)
+    rs, G = linear.response_stack(Ms, Ks, timestep=0.004, nstep=700)
+    hz = resolution.horizons(G, rs[0].time, tolerances=tols, floors=floors, phases=[r.phase for r in rs])
+    i = next(i for i, x in enumerate(hz) if not x.full)
+    spoiled = np.array(G, copy=True)
+    spoiled[i, hz[i].last] *= 1e6  # the last judged step's response far beyond the share
+    again = resolution.horizons(spoiled, rs[0].time, tolerances=tols, floors=floors, phases=[r.phase for r in rs])
+    assert again[i].last < hz[i].last
+
+
+def test_discrete_G_is_plain_stepping_in_its_layout():
+    Ms, Ks, _, _ = random_cases(5, 3, seed=4)
+    for integrator in ("EULER", "RK4"):
+        for nstep in (1, 2, 17, 100):
+            G = linear.discrete_G(Ms, Ks, 0.003, nstep, integrator)
+            assert G.shape == (5, nstep + 1, 3, 3)
+            assert np.moveaxis(G, 1, -1).strides[-1] == G.itemsize  # each entry's series contiguous
+            Phi, Gam = linear.step_matrices(Ms, Ks, 0.003, integrator)
+            x = np.zeros_like(Gam)
+            ref = [x[:, :3]]
+            for _ in range(nstep):
+                x = Phi @ x + Gam
+                ref.append(x[:, :3])
+            np.testing.assert_allclose(G, np.stack(ref, 1), rtol=1e-11, atol=1e-300)
+
+
+def test_batched_stability_and_fidelity_equal_the_single_case_functions():
+    rng = np.random.default_rng(5)
+    n = 300
+    Ms = np.broadcast_to(np.eye(2), (n, 2, 2)).copy()
+    Ks = rng.normal(size=(n, 2, 2)) * 10.0 ** rng.uniform(-12, 6, (n, 1, 1))
+    Ks[::7] = 0.0  # marginal
+    Ks[::11, 0, 1] += 40.0  # non-symmetric: complex modes
+    for nstep, h in ((0, 1e-3), (2000, 1e-3), (50, 0.2)):  # 0.2 s: some modes not represented
+        rs = linear.linear_responses(Ms, Ks, timestep=h, nstep=nstep)
+        mu = np.linalg.eigvals(np.linalg.solve(Ms, Ks))
+        kinds = set()
+        for r, m in zip(rs, mu):
+            kind, growth = linear.classify(m)
+            assert (r.stability.kind, r.stability.growth_rate) == (kind, growth)
+            assert r.stability.eigenvalues == tuple(complex(x) for x in np.asarray(m, complex))
+            assert r.fidelity == linear.fidelity(m, h, nstep)
+            kinds.add(kind)
+            kinds.add(r.fidelity.represented)
+        assert {"stable", "unstable", "marginal"} <= kinds
+        if nstep == 50:
+            assert False in kinds  # some not represented: the bisection path
+
+
+def reference_implied(G, drift):
+    nq = drift.shape[1]
+    if not np.all(np.isfinite(drift[:2])):
+        return np.full(nq, np.nan)
+    small = np.maximum.accumulate(np.max(np.abs(np.nan_to_num(drift, nan=np.inf)), axis=1)) <= 1e-3
+    n = max(int(np.sum(small)), min(3, len(drift)))
+    A, b = G[:n].reshape(-1, nq), drift[:n].reshape(-1)
+    if not np.any(A) or not np.all(np.isfinite(A)):
+        return np.zeros(nq) if not np.any(A) else np.full(nq, np.nan)
+    return np.linalg.lstsq(A, b, rcond=None)[0]
+
+
+def test_implied_torque_error_equals_its_definition():
+    from eqcheck.sim.verdict import implied_torque_error
+
+    Ms, Ks, _, _ = random_cases(4, 2, seed=2)
+    G = linear.discrete_G(Ms, Ks, 0.002, 400)
+    rng = np.random.default_rng(0)
+    for i in range(4):
+        dtau = rng.normal(size=2)
+        drift = np.einsum("tij,j->ti", G[i], dtau) + rng.normal(size=(401, 2)) * 1e-12
+        variants = [drift, drift * 1e4]  # a drift that leaves the linear range
+        bad = drift.copy()
+        bad[200:, 1] = np.nan
+        variants.append(bad)
+        bad = drift.copy()
+        bad[150:, 0] = -np.inf
+        variants.append(bad)
+        bad = drift.copy()
+        bad[1, 0] = np.nan
+        variants.append(bad)
+        for d in variants:
+            got, want = implied_torque_error(G[i], d), reference_implied(np.asarray(G[i]), d)
+            assert np.array_equal(got, want, equal_nan=True)
+        assert np.allclose(implied_torque_error(G[i], drift), dtau, rtol=1e-6)
+
+
+def test_check_in_batches_equals_one_batch(monkeypatch, tmp_path):
+    """The pipelined check (batches simulated in the background, judged as they come) gives the same results
+    as one batch: verdicts, figures, trajectories, notes."""
+    import eqcheck.sim.check as check
+    from eqcheck.models.scenario import load_scenario
+
+    rng = np.random.default_rng(3)
+    lines = ['model = "%s"' % (check.Path(check.__file__).parents[1] / "models" / "seed_arm_rr.toml"),
+             "[units]", 'length = "mm"', 'angle = "deg"', "[check]", "duration = 0.3", "timestep = 0.001"]
+    for k in range(11):
+        lines += ["[[case]]", f'name = "c{k}"', f"q = [{rng.uniform(0, 180):.4f}, {rng.uniform(-90, 90):.4f}]"]
+        if k % 3 == 0:
+            lines += ["tau_claimed = [600, 200]"]
+        if k % 4 == 1:
+            lines += ["duration = 0.2"]
+    p = tmp_path / "s.toml"
+    p.write_text("\n".join(lines) + "\n")
+    sc = load_scenario(p)
+    one = check.check_scenario(sc)
+    monkeypatch.setattr(check, "PIPELINE_CASES", 2)
+    many = check.check_scenario(sc)
+    assert [r.to_json() for r in one] == [r.to_json() for r in many]
+    for a, b in zip(one, many):
+        for x, y in ((a.analytic, b.analytic), (a.claimed, b.claimed)):
+            assert (x is None) == (y is None)
+            if x is not None:
+                assert np.array_equal(x.q, y.q) and np.array_equal(x.drift, y.drift) and x.verdict == y.verdict
+    assert any(r.claimed is not None and not r.claimed.passed for r in many)
+
+
+def test_toml_parsed_once_per_bytes(tmp_path):
+    from eqcheck.models import tomlread
+
+    p = tmp_path / "a.toml"
+    p.write_text("x = 1\n")
+    first = tomlread.load_toml(p)
+    assert tomlread.load_toml(p) is first  # the same bytes: not parsed again
+    p.write_text("x = 2\n")  # same size, and possibly the same modification time
+    assert tomlread.load_toml(p) == {"x": 2}
+
+
+@pytest.mark.parametrize("value, message", [(float("nan"), "must be finite"), (float("inf"), "must be finite"),
+                                            (True, "must be a number"), ("1", "must be a number"),
+                                            (10**400, "must be finite"), (2e9, "physically sensible bound")])
+def test_vector_fast_path_refuses_what_the_slow_path_refuses(value, message):
+    from eqcheck.models.errors import InputError
+    from eqcheck.models.tomlread import check_vector
+
+    assert check_vector("f.toml", "load.point", [1, 2.5, -3], 3, bound=("length", 1e-3)) == (1.0, 2.5, -3.0)
+    with pytest.raises(InputError, match=message) as e:
+        check_vector("f.toml", "load.point", [0.0, value, 1.0], 3, bound=("length", 1.0))
+    assert "load.point[1]" in str(e.value)
+
+
+def test_cross_is_numpys():
+    from eqcheck.sim.wrenches import _cross
+
+    rng = np.random.default_rng(1)
+    for _ in range(2000):
+        a = rng.normal(size=3) * 10.0 ** rng.uniform(-30, 30, 3)
+        b = rng.normal(size=3) * 10.0 ** rng.uniform(-30, 30, 3)
+        assert np.array_equal(_cross(a, tuple(b)), np.cross(a, b))
