@@ -10,7 +10,7 @@ whole range in samples mode. Optionally one payload: a mass range (kg) at a poin
 of a body; its weight ``m * gravity`` is one more sweep dimension. Fixed loads
 (`analysis.wrench.Load`) act in every pose.
 
-How it is computed. Poses are produced in chunks (``chunk`` poses, default 1e5;
+How it is computed. Poses are produced in chunks (``chunk`` poses, default 131072;
 memory ~ chunk x npayload x nq x 8 bytes for the result plus a few dozen arrays of
 ``BLOCK`` floats for the work) and each chunk goes through `tau_chunk`, a
 top-level function that takes plain data (an `ArmModel`, the pose chunk as a numpy
@@ -19,16 +19,8 @@ array, the loads, the payload masses) so that a Dask worker can run it
 ``tau(q, m) = tau(q, 0) + m * tau_1kg(q)`` (statics is linear in the loads); both
 terms come from one pass of `StaticKernel`.
 
-`StaticKernel` is a third, independent implementation of tau_eq written for
-throughput: the recursive reverse static analysis in each body's LOCAL frame on
-structure-of-arrays data (one contiguous array per vector component, no stacked
-3 x 3 matmuls, constant coefficients folded and zeros skipped when the kernel is
-built). A forward pass rotates the few world vectors it needs (gravity, the load
-forces and couples) into the joint frames; the backward pass accumulates the
-subtree moment about each frame origin and reads tau_j off the joint axis. The
-subtree force is never propagated: in any frame it is a constant combination of
-the forward-rotated world vectors. Cost per pose is linear in the number of joints.
-It agrees with `tau_eq_jacobian` to round-off (tests/test_sweep.py, random trees).
+`StaticKernel` (`analysis.kernel`) is a third, independent implementation of tau_eq
+written for throughput (structure of arrays, a traced and replayed program of ufuncs).
 
 Units: SI everywhere (rad, m, kg, N, N m).
 """
@@ -40,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from eqcheck.analysis.kinematics import topology
+from eqcheck.analysis.kernel import StaticKernel, kernel_for
 from eqcheck.analysis.sweep_summary import SHOWN_BINS, SweepSummary
 from eqcheck.analysis.wrench import Load
 from eqcheck.models.arm import PRISMATIC, ArmModel
@@ -54,7 +46,9 @@ __all__ = [
     "StaticKernel",
     "make_spec",
     "poses",
+    "poses_joint_major",
     "tau_chunk",
+    "tau_joint_major",
     "sweep",
     "capacities",
     "DEFAULT_CHUNK",
@@ -64,9 +58,8 @@ __all__ = [
     "sweep_bytes",
 ]
 
-DEFAULT_CHUNK = 100_000  # poses per chunk (one Dask task)
-BLOCK = 8192  # poses per vectorised block inside the kernel (cache locality)
 SAMPLE_BLOCK = 1 << 16  # random samples are drawn in blocks of this many: independent of the chunking
+DEFAULT_CHUNK = 2 * SAMPLE_BLOCK  # poses per chunk (one Dask task): whole sample blocks, each drawn once
 MAX_POSES = 50_000_000  # poses x payloads: above this a sweep is refused (memory of the map)
 MAX_SWEEP_BYTES = 16 * 2**30  # memory of the map and what is derived from it: refused above this (24 GiB machine)
 CHUNKS_IN_FLIGHT = 4  # chunks of poses and torques alive at once in a sweep that keeps no per-pose array
@@ -248,19 +241,24 @@ def poses(spec: SweepSpec, start: int, stop: int) -> np.ndarray:
     """Poses ``start..stop-1`` of the sweep (m x nq), SI. Independent of any chunking:
     grid poses by index (C order: the last joint varies fastest), random samples drawn
     in fixed blocks of `SAMPLE_BLOCK`, each from its own seeded generator."""
+    return poses_joint_major(spec, start, stop).T.copy()
+
+
+def poses_joint_major(spec: SweepSpec, start: int, stop: int, out: np.ndarray | None = None) -> np.ndarray:
+    """The same poses as `poses`, joint-major: (nq x m), one contiguous row per joint (what
+    `StaticKernel.evaluate` takes). ``out``: an (nq x m) array to fill instead of a new one."""
     nq = len(spec.axes)
     stop = min(stop, spec.npose)
     m = max(stop - start, 0)
+    if out is None:
+        out = np.empty((nq, m))
     if spec.mode == "grid":
-        vals = [a.values() for a in spec.axes]
         idx = np.unravel_index(np.arange(start, stop, dtype=np.int64), spec.grid_shape) if nq else ()
-        out = np.empty((m, nq))
-        for j in range(nq):
-            out[:, j] = vals[j][idx[j]]
+        for j, a in enumerate(spec.axes):
+            np.take(a.values(), idx[j], out=out[j])
         return out
-    lo = np.array([a.start for a in spec.axes])
-    hi = np.array([a.stop for a in spec.axes])
-    out = np.empty((m, nq))
+    lo = np.array([a.start for a in spec.axes])[:, None]
+    width = (np.array([a.stop for a in spec.axes]) - lo[:, 0])[:, None]
     b0, b1 = start // SAMPLE_BLOCK, (stop - 1) // SAMPLE_BLOCK if m else -1
     for b in range(b0, b1 + 1):
         rng = np.random.default_rng([spec.seed, b])
@@ -268,522 +266,10 @@ def poses(spec: SweepSpec, start: int, stop: int) -> np.ndarray:
         u = rng.random((n_b, nq))
         s0 = max(start, b * SAMPLE_BLOCK)
         s1 = min(stop, b * SAMPLE_BLOCK + n_b)
-        out[s0 - start:s1 - start] = lo + (hi - lo) * u[s0 - b * SAMPLE_BLOCK:s1 - b * SAMPLE_BLOCK]
+        dst = out[:, s0 - start:s1 - start]
+        np.multiply(u[s0 - b * SAMPLE_BLOCK:s1 - b * SAMPLE_BLOCK].T, width, out=dst)  # lo + (hi - lo) u
+        np.add(dst, lo, out=dst)
     return out
-
-
-# --------------------------------------------------------------------------------------
-# the structure-of-arrays kernel
-# --------------------------------------------------------------------------------------
-# A vector is a list of 3 components; a component is an ndarray (m,) or None (exact zero).
-def _add(a, b):
-    if a is None:
-        return b
-    if b is None:
-        return a
-    return a + b
-
-
-def _sub(a, b):
-    if b is None:
-        return a
-    if a is None:
-        return -b
-    return a - b
-
-
-def _scale(k: float, a):
-    if a is None or k == 0.0:
-        return None
-    if k == 1.0:
-        return a
-    if k == -1.0:
-        return -a
-    return k * a
-
-
-def _mul(x, a):
-    """array x times component a."""
-    return None if a is None else x * a
-
-
-def _vadd(u, v):
-    if u is None:
-        return v
-    if v is None:
-        return u
-    return [_add(a, b) for a, b in zip(u, v)]
-
-
-def _vsub(u, v):
-    if v is None:
-        return u
-    if u is None:
-        return [None if b is None else -b for b in v]
-    return [_sub(a, b) for a, b in zip(u, v)]
-
-
-def _vscale(k: float, v):
-    if v is None or k == 0.0:
-        return None
-    return [_scale(k, a) for a in v]
-
-
-def _vmul(x, v):
-    return None if v is None else [_mul(x, a) for a in v]
-
-
-def _none_if_zero(v):
-    return None if v is None or all(a is None for a in v) else v
-
-
-def _matvec(M: np.ndarray, v):
-    """Constant 3 x 3 matrix times a vector (zeros skipped)."""
-    if v is None:
-        return None
-    out = []
-    for r in range(3):
-        acc = None
-        for c in range(3):
-            acc = _add(acc, _scale(float(M[r, c]), v[c]))
-        out.append(acc)
-    return _none_if_zero(out)
-
-
-def _cross_const(r: np.ndarray, v):
-    """Constant r (3,) cross a vector."""
-    if v is None or not np.any(r):
-        return None
-    x, y, z = (float(t) for t in r)
-    return _none_if_zero([
-        _sub(_scale(y, v[2]), _scale(z, v[1])),
-        _sub(_scale(z, v[0]), _scale(x, v[2])),
-        _sub(_scale(x, v[1]), _scale(y, v[0])),
-    ])
-
-
-def _dot_const(k: np.ndarray, v):
-    if v is None:
-        return None
-    acc = None
-    for c in range(3):
-        acc = _add(acc, _scale(float(k[c]), v[c]))
-    return acc
-
-
-def _clean(a: np.ndarray, tol: float = 1e-15) -> np.ndarray:
-    """Constant coefficients: exact 0 and +-1 where round-off left 1e-17 debris."""
-    a = np.array(a, float)
-    a[np.abs(a) < tol] = 0.0
-    a[np.abs(a - 1.0) < tol] = 1.0
-    a[np.abs(a + 1.0) < tol] = -1.0
-    return a
-
-
-@dataclass(frozen=True, eq=False)
-class _Joint:
-    index: int
-    revolute: bool
-    axis: np.ndarray
-    anchor: np.ndarray
-    axis_x_anchor: np.ndarray
-    A0: np.ndarray  # k k^T
-    A1: np.ndarray  # I - k k^T
-    A2: np.ndarray  # [k x]
-    aligned: bool  # the axis is along a frame axis
-
-
-def _rotate(j: _Joint, trig, v, transpose: bool):
-    """Rot(axis, q) v (transpose: Rot^T v). Axis along a frame axis: A0 v + c A1 v + s A2 v
-    with the sparse constants A0 = k k^T, A1 = I - k k^T, A2 = [k x]; any other axis:
-    Rodrigues, c v + s (k x v) + (1 - c) k (k . v)."""
-    if v is None:
-        return None
-    c, s, omc, _, neg_s = trig
-    if transpose:
-        s = neg_s
-    if j.aligned:
-        a0 = _matvec(j.A0, v)
-        a1 = _vmul(c, _matvec(j.A1, v))
-        a2 = _vmul(s, _matvec(j.A2, v))
-        return _none_if_zero(_vadd(_vadd(a0, a1), a2))
-    kxv = _cross_const(j.axis, v)
-    e = _mul(omc, _dot_const(j.axis, v))
-    out = _vadd(_vmul(c, v), _vmul(s, kxv))
-    return _none_if_zero(_vadd(out, None if e is None else [_scale(float(k), e) for k in j.axis]))
-
-
-@dataclass(frozen=True, eq=False)
-class _Column:
-    """One load set whose tau the kernel returns: body weights (``gravity``) and loads
-    as (body, point (3,), force vector id or None, force scale, moment vector id or None)."""
-
-    gravity: bool
-    loads: tuple
-
-
-class StaticKernel:
-    """tau_eq for many poses at once (see the module docstring), for fixed load sets.
-
-    ``columns``: a sequence of (gravity: bool, loads: sequence of `Load`) pairs; the
-    kernel returns tau (m x ncolumn x nq) for q (m x nq), one column per load set,
-    the same quantity as ``tau_eq_jacobian(arm, q, loads, gravity=gravity)``.
-    The gravity vector is ``arm.gravity``.
-    """
-
-    def __init__(self, arm: ArmModel, columns):
-        topo = topology(arm)
-        self.nq = topo.nq
-        self.nbody = topo.nbody
-        self.parents = topo.parents
-        self.children = topo.children
-        g = np.asarray(arm.gravity, float)
-        # world vectors: 0 = gravity; then distinct load forces / couples
-        vecs: list[np.ndarray] = [g]
-        use: list[set] = [set()]
-
-        def vec_id(v: np.ndarray, body: int) -> int | None:
-            if not np.any(v):
-                return None
-            for k, w in enumerate(vecs):
-                if np.array_equal(w, v):
-                    use[k].add(body)
-                    return k
-            vecs.append(np.array(v, float))
-            use.append({body})
-            return len(vecs) - 1
-
-        cols = []
-        for grav, loads in columns:
-            items = []
-            for ld in loads:
-                if not 0 <= ld.body < self.nbody:
-                    raise ValueError(f"load body index {ld.body} out of range for {self.nbody} bodies")
-                items.append((ld.body, np.asarray(ld.point, float), vec_id(np.asarray(ld.force, float), ld.body),
-                              vec_id(np.asarray(ld.moment, float), ld.body)))
-            if grav:
-                use[0].update(i for i in range(self.nbody) if topo.body_mass[i] != 0.0)
-            cols.append(_Column(bool(grav), tuple(items)))
-        self.columns = tuple(cols)
-        # which bodies need each world vector: every ancestor-or-self of a body using it
-        need = []
-        for users in use:
-            s = set()
-            for b in users:
-                while b >= 0 and b not in s:
-                    s.add(b)
-                    b = self.parents[b]
-            need.append(s)
-        self.vectors = tuple(vecs)
-        self.need = tuple(need)
-        # per body: fixed placement (pos, R0) and its joints
-        self.pos = [_clean(p) for p in topo.body_pos]
-        self.R0 = [_clean(r) for r in topo.body_rot]
-        self.R0T = [r.T.copy() for r in self.R0]
-        self.mass = topo.body_mass
-        self.com = [np.asarray(c, float) for c in topo.body_com]
-        self.moves = [bool(topo.ancestor_joints[i].any()) for i in range(self.nbody)]
-        joints = []
-        for i in range(self.nbody):
-            js = []
-            for j in topo.body_joints[i]:
-                k = _clean(topo.joint_axes[j])
-                a = np.asarray(topo.joint_anchors[j], float)
-                K = _clean(np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]]))
-                kk = _clean(np.outer(k, k))
-                js.append(_Joint(int(j), bool(topo.joint_revolute[j]), k, a, _clean(np.cross(k, a)), kk,
-                                 _clean(np.eye(3) - kk), K, int(np.count_nonzero(k)) == 1))
-            joints.append(tuple(js))
-        self.joints = tuple(joints)
-        # per column and body: the subtree's external force as coefficients of the world vectors
-        sub_mass = np.array(topo.body_mass, float)
-        for i in reversed(range(self.nbody)):
-            p = self.parents[i]
-            if p >= 0:
-                sub_mass[p] += sub_mass[i]
-        coefs = []
-        for col in self.columns:
-            per_body = [dict() for _ in range(self.nbody)]
-            for i in range(self.nbody):
-                if col.gravity and sub_mass[i] != 0.0:
-                    per_body[i][0] = float(sub_mass[i])
-            for body, _, fid, _ in col.loads:
-                if fid is None:
-                    continue
-                b = body
-                while b >= 0:
-                    per_body[b][fid] = per_body[b].get(fid, 0.0) + 1.0
-                    b = self.parents[b]
-            coefs.append(per_body)
-        self.coefs = coefs
-
-    # -- evaluation ---------------------------------------------------------------------
-    def __call__(self, q: np.ndarray, block: int = BLOCK) -> np.ndarray:
-        q = np.asarray(q, float)
-        if q.ndim != 2 or q.shape[1] != self.nq:
-            raise ValueError(f"q: expected shape (m x {self.nq}), got {q.shape}")
-        m = q.shape[0]
-        out = np.zeros((m, len(self.columns), self.nq))
-        if self._program is None:
-            self._program = _Program(self)
-        for s0 in range(0, m, block):
-            s1 = min(s0 + block, m)
-            self._program.run(q[s0:s1], out[s0:s1])
-        return out
-
-    _program = None
-
-    def _trace(self, tape: "_Tape"):
-        """The whole computation on symbolic arrays: returns {(column, joint): value}."""
-        nv = len(self.vectors)
-        trig = {}
-        for js in self.joints:
-            for j in js:
-                qj = tape.input(j.index)
-                if j.revolute:
-                    c, s = tape.cos(qj), tape.sin(qj)
-                    trig[j.index] = (c, s, 1.0 - c if not j.aligned else None, qj, -s)
-                else:
-                    trig[j.index] = (None, None, None, qj, None)
-        # forward: world vectors in every frame level of every body that needs them
-        # levels[i][k][v]: vector v in body i's frame after its first k joints (k = 0: after the fixed rotation)
-        levels: list[list[list]] = []
-        const = [[float(x) if x != 0.0 else None for x in v] for v in self.vectors]
-        for i in range(self.nbody):
-            p = self.parents[i]
-            top = const if p < 0 else levels[p][-1]
-            lv0 = [(_matvec(self.R0T[i], top[v]) if i in self.need[v] and top[v] is not None else None)
-                   for v in range(nv)]
-            lv = [lv0]
-            for j in self.joints[i]:
-                cur = lv[-1]
-                if j.revolute:
-                    cur = [_rotate(j, trig[j.index], x, transpose=True) for x in cur]
-                lv.append(cur)
-            levels.append(lv)
-        outputs = {}
-        for ci, col in enumerate(self.columns):
-            coef = self.coefs[ci]
-            own = [None] * self.nbody  # moment about body origin, body frame, of loads on the body itself
-            for body, point, fid, mid in col.loads:
-                lvb = levels[body][-1]
-                n = None
-                if fid is not None:
-                    n = _cross_const(point, lvb[fid])
-                if mid is not None:
-                    n = _vadd(n, lvb[mid])
-                own[body] = _vadd(own[body], n)
-            passed = [None] * self.nbody  # child's subtree moment about the parent's origin, parent frame
-            for i in reversed(range(self.nbody)):
-                if not self.moves[i]:
-                    continue
-                lv = levels[i]
-
-                def force(level, _c=coef[i]):
-                    f = None
-                    for v, k in _c.items():
-                        f = _vadd(f, _vscale(k, level[v]))
-                    return f
-
-                N = own[i]
-                if col.gravity and self.mass[i] != 0.0:
-                    N = _vadd(N, _cross_const(self.mass[i] * self.com[i], lv[-1][0]))
-                for ch in self.children[i]:
-                    N = _vadd(N, passed[ch])
-                    passed[ch] = None
-                js = self.joints[i]
-                F = force(lv[-1])
-                for k in range(len(js) - 1, -1, -1):
-                    j = js[k]
-                    if j.revolute:
-                        t = _sub(_dot_const(j.axis, N), _dot_const(j.axis_x_anchor, F))
-                        outputs[(ci, j.index)] = t
-                        Na = _vsub(N, _cross_const(j.anchor, F))
-                        Na = _rotate(j, trig[j.index], Na, transpose=False)
-                        F = force(lv[k])
-                        N = _vadd(Na, _cross_const(j.anchor, F))
-                    else:
-                        outputs[(ci, j.index)] = _dot_const(j.axis, F)
-                        qj = trig[j.index][3]
-                        N = _vadd(N, _vmul(qj, _cross_const(j.axis, F)))
-                        F = force(lv[k])
-                if self.parents[i] >= 0:
-                    # fixed placement: N_parent = R0 N + pos x F (F in the parent frame)
-                    Fp = force(levels[self.parents[i]][-1])
-                    passed[i] = _vadd(_matvec(self.R0[i], N), _cross_const(self.pos[i], Fp))
-        return outputs
-
-
-# --------------------------------------------------------------------------------------
-# the tape: the kernel traced once on symbolic arrays, then replayed on real ones
-# --------------------------------------------------------------------------------------
-class _Sym:
-    """A symbolic (m,) array while tracing: arithmetic records an operation."""
-
-    __slots__ = ("tape", "id")
-    __array_priority__ = 1000
-
-    def __init__(self, tape: "_Tape", ident: int):
-        self.tape = tape
-        self.id = ident
-
-    def __add__(self, o):
-        return self.tape.emit("add", self, o) if isinstance(o, _Sym) else self.tape.emit("adds", self, float(o))
-
-    __radd__ = __add__
-
-    def __sub__(self, o):
-        return self.tape.emit("sub", self, o) if isinstance(o, _Sym) else self.tape.emit("adds", self, -float(o))
-
-    def __rsub__(self, o):
-        return self.tape.emit("rsubs", self, float(o))
-
-    def __mul__(self, o):
-        return self.tape.emit("mul", self, o) if isinstance(o, _Sym) else self.tape.emit("muls", self, float(o))
-
-    __rmul__ = __mul__
-
-    def __neg__(self):
-        return self.tape.emit("neg", self, None)
-
-
-class _Tape:
-    def __init__(self):
-        self.ops: list[tuple] = []  # (code, out id, a id, b id or scalar or None)
-        self.inputs: dict[int, int] = {}  # joint index -> id
-        self.n = 0
-
-    def _new(self) -> _Sym:
-        s = _Sym(self, self.n)
-        self.n += 1
-        return s
-
-    def input(self, j: int) -> _Sym:
-        s = self._new()
-        self.inputs[j] = s.id
-        return s
-
-    def emit(self, code: str, a: _Sym, b) -> _Sym:
-        out = self._new()
-        self.ops.append((code, out.id, a.id, b.id if isinstance(b, _Sym) else b))
-        return out
-
-    def cos(self, a: _Sym) -> _Sym:
-        return self.emit("cos", a, None)
-
-    def sin(self, a: _Sym) -> _Sym:
-        return self.emit("sin", a, None)
-
-
-_UFUNC = {"add": np.add, "sub": np.subtract, "mul": np.multiply, "adds": np.add, "muls": np.multiply,
-          "rsubs": np.subtract, "neg": np.negative, "cos": np.cos, "sin": np.sin}
-
-
-class _Program:
-    """The traced kernel: dead operations dropped, buffers reused (liveness), replayed per block."""
-
-    def __init__(self, kernel: StaticKernel):
-        import threading
-
-        tape = _Tape()
-        outputs = kernel._trace(tape)
-        self.ncol, self.nq = len(kernel.columns), kernel.nq
-        # outputs: tau = -value; constants are stored as such
-        self.const_out = {k: -v for k, v in outputs.items() if v is not None and not isinstance(v, _Sym)}
-        sym_out = {k: v.id for k, v in outputs.items() if isinstance(v, _Sym)}
-        # dead-code elimination
-        live = set(sym_out.values())
-        kept = []
-        for op in reversed(tape.ops):
-            code, o, a, b = op
-            if o in live:
-                kept.append(op)
-                live.add(a)
-                if code in ("add", "sub", "mul"):
-                    live.add(b)
-        kept.reverse()
-        # last use of every id (outputs live to the end)
-        last = {}
-        for k, (code, o, a, b) in enumerate(kept):
-            last[a] = k
-            if code in ("add", "sub", "mul"):
-                last[b] = k
-        end = len(kept)
-        for v in sym_out.values():
-            last[v] = end
-        slot: dict[int, int] = {}
-        free: list[int] = []
-        nslot = 0
-
-        def take() -> int:
-            nonlocal nslot
-            if free:
-                return free.pop()
-            nslot += 1
-            return nslot - 1
-
-        for j, ident in tape.inputs.items():
-            if ident in live:
-                slot[ident] = take()
-        prog = []
-        for k, (code, o, a, b) in enumerate(kept):
-            ins = [a] + ([b] if code in ("add", "sub", "mul") else [])
-            # free inputs that die here first, so the output may reuse a slot (ufuncs allow out == in)
-            for x in set(ins):
-                if last.get(x) == k and x in slot:
-                    free.append(slot[x])
-            s_out = take()
-            slot[o] = s_out
-            if code in ("add", "sub", "mul"):
-                prog.append((_UFUNC[code], slot[a], slot[b], False, s_out))
-            elif code in ("adds", "muls"):
-                prog.append((_UFUNC[code], slot[a], b, True, s_out))
-            elif code == "rsubs":
-                prog.append((_UFUNC[code], b, slot[a], "r", s_out))
-            else:
-                prog.append((_UFUNC[code], slot[a], None, None, s_out))
-        self.prog = prog
-        self.nslot = nslot
-        self.in_slots = {j: slot[i] for j, i in tape.inputs.items() if i in slot}
-        self.out_slots = {k: slot[v] for k, v in sym_out.items()}
-        self.nops = len(prog)
-        self._local = threading.local()
-
-    def _bound(self, m: int):
-        cache = getattr(self._local, "cache", None)
-        if cache is None:
-            cache = self._local.cache = {}
-        hit = cache.get(m)
-        if hit is None:
-            buf = np.empty((max(self.nslot, 1), m))
-            v = list(buf)
-            calls = []
-            for f, a, b, kind, o in self.prog:
-                if kind is False:
-                    calls.append((f, (v[a], v[b]), v[o]))
-                elif kind is True:
-                    calls.append((f, (v[a], b), v[o]))
-                elif kind == "r":
-                    calls.append((f, (a, v[b]), v[o]))
-                else:
-                    calls.append((f, (v[a],), v[o]))
-            ins = [(j, v[s]) for j, s in self.in_slots.items()]
-            outs = [(k, v[s]) for k, s in self.out_slots.items()]
-            if len(cache) > 4:
-                cache.clear()
-            hit = cache[m] = (calls, ins, outs)
-        return hit
-
-    def run(self, q: np.ndarray, out: np.ndarray) -> None:
-        calls, ins, outs = self._bound(q.shape[0])
-        for j, dst in ins:
-            dst[:] = q[:, j]
-        for f, args, o in calls:
-            f(*args, out=o)
-        for (ci, j), src in outs:
-            np.negative(src, out=out[:, ci, j])
-        for (ci, j), val in self.const_out.items():
-            out[:, ci, j] = val
 
 
 # --------------------------------------------------------------------------------------
@@ -806,7 +292,7 @@ def tau_chunk(arm: ArmModel, q: np.ndarray, loads=(), payload: Payload | None = 
         unit = (Load(payload.body, payload.point, force=g),)
     if method == "kernel":
         cols = [(gravity, tuple(loads))] + ([(False, unit)] if unit else [])
-        t = _kernel(arm, cols)(q)
+        t = kernel_for(arm, cols)(q)
         base, per_kg = t[:, 0], (t[:, 1] if unit else None)
     elif method in ("jacobian", "recursive"):
         from eqcheck.analysis.statics import tau_eq_jacobian, tau_eq_recursive
@@ -822,18 +308,27 @@ def tau_chunk(arm: ArmModel, q: np.ndarray, loads=(), payload: Payload | None = 
     return base[:, None, :] + masses[None, :, None] * per_kg[:, None, :]
 
 
-_KERNELS: dict = {}
-
-
-def _kernel(arm: ArmModel, cols) -> StaticKernel:
-    """A cached `StaticKernel` (building one costs ~1 ms; a sweep calls it per chunk)."""
-    key = (arm, tuple((g, tuple(ld)) for g, ld in cols))
-    k = _KERNELS.get(key)
-    if k is None:
-        if len(_KERNELS) > 32:
-            _KERNELS.clear()
-        k = _KERNELS[key] = StaticKernel(arm, cols)
-    return k
+def tau_joint_major(arm: ArmModel, q_joint: np.ndarray, loads=(), payload: Payload | None = None,
+                    gravity: bool = True, *, work: np.ndarray | None = None,
+                    out: np.ndarray | None = None) -> np.ndarray:
+    """`tau_chunk` of the kernel, joint-major: tau (npayload x nq x m) of the poses ``q_joint`` (nq x m), bit for
+    bit the same numbers. ``work`` (ncolumn x nq x m) and ``out`` (npayload x nq x m, with a payload): arrays to
+    reuse (a sweep's threads keep theirs); without a payload the kernel's own output is returned."""
+    nq, m = q_joint.shape
+    unit = ()
+    if payload is not None:
+        unit = (Load(payload.body, payload.point, force=np.asarray(arm.gravity, float)),)
+    cols = [(gravity, tuple(loads))] + ([(False, unit)] if unit else [])
+    t = kernel_for(arm, cols).evaluate(q_joint, out=work)
+    if not unit:
+        return t
+    masses = np.array(payload.masses, float)
+    if out is None:
+        out = np.empty((len(masses), nq, m))
+    for k, mass in enumerate(masses):  # tau(q, m) = tau(q, 0) + m tau_1kg(q)
+        np.multiply(t[1], mass, out=out[k])
+        np.add(t[0], out[k], out=out[k])
+    return out
 
 
 def capacities(arm: ArmModel) -> np.ndarray:
@@ -1010,10 +505,11 @@ def _chunks(n: int, chunk: int):
         yield s, min(s + chunk, n)
 
 
-def sweep(arm: ArmModel, spec: SweepSpec, *, chunk: int = DEFAULT_CHUNK, method: str = "kernel", client=None,
+def sweep(arm: ArmModel, spec: SweepSpec, *, chunk: int | None = None, method: str = "kernel", client=None,
           threads: int = 1, progress=None, keep_poses: bool = True, keep_map: bool | None = None,
           ncandidate: int = 64) -> SweepResult:
-    """Run a sweep: every chunk of poses through `tau_chunk`, locally or on Dask.
+    """Run a sweep: every chunk of poses (``chunk`` of them, default `DEFAULT_CHUNK`) through `tau_chunk`,
+    locally or on Dask.
 
     ``client``: a ``distributed.Client`` (tasks: one per chunk; the arm is scattered
     once; the scheduler must be trusted, and every chunk that comes back is checked by
@@ -1026,9 +522,15 @@ def sweep(arm: ArmModel, spec: SweepSpec, *, chunk: int = DEFAULT_CHUNK, method:
     with ``keep_map``, default: a grid sweep, the worst payload's |tau| of every pose).
     ``keep_poses``: also keep every pose and torque (``q``, ``tau``: npose x (npayload x) nq
     float64); without it nothing of the size of npose x npayload is allocated.
+
+    Locally the kernel works joint-major (`poses_joint_major`, `tau_joint_major`,
+    `SweepSummary.add_joint_major`: the same numbers as `tau_chunk`, nothing transposed), each
+    thread reusing its own arrays from chunk to chunk.
     """
+    import threading
     import time
 
+    chunk = DEFAULT_CHUNK if chunk is None else chunk
     if chunk < 1:
         raise ValueError(f"chunk: must be at least 1, got {chunk}")
     t0 = time.perf_counter()
@@ -1071,26 +573,42 @@ def sweep(arm: ArmModel, spec: SweepSpec, *, chunk: int = DEFAULT_CHUNK, method:
             done += s1 - s0
             if progress:
                 progress(done, n)
-    elif threads > 1 and len(spans) > 1:
-        from concurrent.futures import ThreadPoolExecutor, as_completed as done_iter
+    else:
+        local = threading.local()
+        nq, ncol = arm.nq, 1 + (spec.payload is not None)
 
-        def work(span):
+        def work(span) -> int:
             s0, s1 = span
-            qc = poses(spec, s0, s1)
-            take(s0, s1, qc, tau_chunk(arm, qc, *args))
-            return s1 - s0
+            m = s1 - s0
+            if method != "kernel":
+                qc = poses(spec, s0, s1)
+                take(s0, s1, qc, tau_chunk(arm, qc, *args))
+                return m
+            buf = getattr(local, "buf", None)
+            if buf is None or buf[0].shape[1] != m:  # a thread keeps its arrays: no fresh memory per chunk
+                buf = (np.empty((nq, m)), np.empty((ncol, nq, m)), np.empty((npay, nq, m)) if ncol > 1 else None)
+                if m == chunk:
+                    local.buf = buf
+            qj = poses_joint_major(spec, s0, s1, out=buf[0])
+            tj = tau_joint_major(arm, qj, spec.loads, spec.payload, spec.gravity, work=buf[1], out=buf[2])
+            summary.add_joint_major(s0, tj)
+            if keep_poses:
+                q[s0:s1] = qj.T
+                tau[s0:s1] = tj.transpose(2, 0, 1)
+            return m
 
-        with ThreadPoolExecutor(threads) as ex:
-            for f in done_iter([ex.submit(work, sp) for sp in spans]):
-                done += f.result()
+        if threads > 1 and len(spans) > 1:
+            from concurrent.futures import ThreadPoolExecutor, as_completed as done_iter
+
+            with ThreadPoolExecutor(threads) as ex:
+                for f in done_iter([ex.submit(work, sp) for sp in spans]):
+                    done += f.result()
+                    if progress:
+                        progress(done, n)
+        else:
+            for sp in spans:
+                done += work(sp)
                 if progress:
                     progress(done, n)
-    else:
-        for s0, s1 in spans:
-            qc = poses(spec, s0, s1)
-            take(s0, s1, qc, tau_chunk(arm, qc, *args))
-            done += s1 - s0
-            if progress:
-                progress(done, n)
     return SweepResult(spec, arm.joint_names, tuple(j.kind for j in arm.joints), q, tau, capacities(arm), method,
                        time.perf_counter() - t0, summary=summary)

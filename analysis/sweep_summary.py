@@ -51,6 +51,9 @@ class SweepSummary:
         self.map = np.empty((self.npose, nq)) if keep_map else None
         self._cand: list[tuple[np.ndarray, np.ndarray]] = []  # (flat indices (c,), tau rows (c x nq))
         self._cand_rows = 0
+        self._normal = True  # the candidates are exactly the largest per joint (merged)
+        self._floor = np.full(nq, -np.inf)  # per joint a lower bound of the ncandidate-th largest |tau_j| of the sweep
+        self._zero_only = np.ones(nq, bool)  # per joint: every value counted so far was 0
         self.poses_done = 0
         self._lock = threading.Lock()
 
@@ -58,36 +61,95 @@ class SweepSummary:
     def add(self, start: int, tau: np.ndarray) -> None:
         """The torques ``tau`` (m x npayload x nq) of poses ``start .. start + m - 1``. Thread-safe."""
         tau = np.asarray(tau, float)
-        m, nq = tau.shape[0], self.nq
+        self.add_joint_major(start, np.ascontiguousarray(tau.transpose(1, 2, 0)))
+
+    def add_joint_major(self, start: int, tau: np.ndarray) -> None:
+        """The same as `add` for torques laid out joint-major, ``tau`` (npayload x nq x m): what the sweep
+        kernel computes, every joint's values contiguous. Thread-safe; the work is done outside the lock."""
+        tau = np.asarray(tau, float)
+        npay, nq = self.npayload, self.nq
+        m = tau.shape[2] if tau.ndim == 3 else 0
         if m == 0 or nq == 0:
             with self._lock:
                 self.poses_done += m
             return
+        if tau.shape != (npay, nq, m):
+            raise ValueError(f"tau: expected shape ({npay} x {nq} x m), got {tau.shape}")
         absd = np.abs(tau)
-        flat = absd.reshape(-1, nq)  # (m npayload) x nq, row = pose * npayload + payload
-        base = start * self.npayload
-        k = _argmax(flat)
-        vals = flat[k, np.arange(nq)]
-        rows = tau.reshape(-1, nq)[k]
-        cand = self._top(flat)
-        signed = tau.reshape(-1, nq)
-        per_pose = absd.max(axis=1)  # the worst payload of each pose (m x nq); NaN propagates
-        finite = np.isfinite(per_pose)
-        lo = np.where(finite, per_pose, np.inf).min(axis=0)
-        hi = np.where(finite, per_pose, -np.inf).max(axis=0)
+        per_pose = absd[0] if npay == 1 else absd.max(axis=0)  # the worst payload of each pose (nq x m); NaN stays
+        base = start * npay
+        first = np.argmax(per_pose, axis=1)  # per joint: the first pose of the largest (or a NaN), as np.argmax
+        hi = per_pose.max(axis=1)  # NaN when a NaN is there
+        lo = per_pose.min(axis=1)
+        clean = np.isfinite(hi)  # joints whose every value is finite (|tau| >= 0: the max is finite)
+        best_k, best_f, rows = np.zeros(nq, np.int64), np.zeros(nq, np.int64), np.empty((nq, nq))
+        for j in range(nq):
+            p = int(first[j])
+            k = int(np.argmax(absd[:, j, p])) if npay > 1 else 0
+            best_k[j], best_f[j] = k, base + p * npay + k
+            rows[j] = tau[k, :, p]
+        vals = absd[best_k, np.arange(nq), first]
+        if not clean.all():
+            finite = np.isfinite(per_pose)
+            for j in np.flatnonzero(~clean):
+                x = per_pose[j][finite[j]]
+                lo[j], hi[j] = (x.min(), x.max()) if x.size else (np.inf, -np.inf)
+        cand = self._chunk_candidates(absd, clean)  # flat indices within the chunk (sorted)
+        cand_p, cand_k = np.divmod(cand, npay)
+        cand_rows = tau[cand_k, :, cand_p]  # (c x nq)
         if self.map is not None:
-            self.map[start:start + m] = per_pose
+            self.map[start:start + m] = per_pose.T
+        rng = np.where(self._zero_only, 0.0, self.range)  # a snapshot: counted at least at this range, unlocked
+        local = [self._count_joint(per_pose[j], clean[j], hi[j], rng[j]) for j in range(nq)]
         with self._lock:
             for j in range(nq):
-                if _beats(vals[j], base + k[j], self.best[j], self.best_flat[j]):
-                    self.best[j], self.best_flat[j], self.best_tau[j] = vals[j], base + k[j], rows[j]
-            self._cand.append((base + cand, signed[cand]))
-            self._cand_rows += len(cand)
+                if _beats(vals[j], best_f[j], self.best[j], self.best_flat[j]):
+                    self.best[j], self.best_flat[j], self.best_tau[j] = vals[j], best_f[j], rows[j]
+            if len(cand):
+                self._cand.append((base + cand, cand_rows))
+                self._cand_rows += len(cand)
+                self._normal = False
             if self._cand_rows > 64 * self.ncandidate * nq:
                 self._merge()
             self.lo, self.hi = np.minimum(self.lo, lo), np.maximum(self.hi, hi)
-            self._count(per_pose, finite, hi)
+            for j, got in enumerate(local):
+                if got is not None:
+                    self._merge_counts(j, *got)
             self.poses_done += m
+
+    def _chunk_candidates(self, absd: np.ndarray, clean: np.ndarray) -> np.ndarray:
+        """Flat indices (pose * npayload + payload, within the chunk, sorted) among the ``ncandidate`` largest
+        |tau_j| of some joint j (ties: the lowest index first). A value below the ``ncandidate``-th largest kept
+        so far (`_floor`, a lower bound of the sweep's) cannot be among the sweep's largest and is skipped."""
+        npay, nq, m = absd.shape
+        n = m * npay
+        c = min(self.ncandidate, n)
+        keep = []
+        floor = self._floor.copy()
+        for j in range(nq):
+            col = absd[0, j] if npay == 1 else np.ascontiguousarray(absd[:, j, :].T).reshape(-1)  # flat order
+            if not clean[j] and np.isnan(col).any():  # NaN is the largest, as in np.argmax: NaN rows first
+                col = np.where(np.isnan(col), np.inf, col)
+            idx = None
+            if floor[j] > -np.inf:
+                idx = np.flatnonzero(col >= floor[j])
+                if len(idx) <= c:
+                    keep.append(idx)
+                    continue
+                sub = col[idx]
+            else:
+                sub = col
+            if len(sub) == c:
+                top = np.arange(c)
+            else:
+                thr = np.partition(sub, len(sub) - c)[len(sub) - c]
+                above = np.flatnonzero(sub > thr)
+                top = np.concatenate([above, np.flatnonzero(sub == thr)[: c - len(above)]])
+                if c == self.ncandidate and np.isfinite(thr):
+                    with self._lock:
+                        self._floor[j] = max(self._floor[j], thr)
+            keep.append(top if idx is None else idx[top])
+        return np.unique(np.concatenate(keep)) if keep else np.zeros(0, np.int64)
 
     def _top(self, flat: np.ndarray) -> np.ndarray:
         """Rows of ``flat`` among the ``ncandidate`` largest of some column (ties: lowest row first), sorted."""
@@ -114,23 +176,46 @@ class SweepSummary:
         sel = self._top(np.abs(rows))
         self._cand = [(idx[sel], rows[sel])]
         self._cand_rows = len(sel)
+        self._normal = True
 
-    def _count(self, per_pose: np.ndarray, finite: np.ndarray, hi: np.ndarray) -> None:
-        for j in range(self.nq):
-            if not np.isfinite(hi[j]):
-                continue
-            r = self.range[j]
-            if r == 0.0:
-                r = 2.0 ** math.ceil(math.log2(hi[j])) if hi[j] > 0 else 1.0
-            while hi[j] >= r:  # double: merge pairs of bins (exact, R / FINE_BINS is a power of two)
-                c = self.counts[j]
-                c[: FINE_BINS // 2] = c[0::2] + c[1::2]
-                c[FINE_BINS // 2:] = 0
-                r *= 2.0
+    def _count_joint(self, x: np.ndarray, clean: bool, hi: float, r: float):
+        """(range R, fine counts (FINE_BINS,)) of the values ``x`` of one joint, R a power of two above ``hi``
+        and at least ``r`` (0: none yet); None when no value is finite."""
+        if not np.isfinite(hi):
+            return None
+        if r == 0.0:
+            r = 2.0 ** math.ceil(math.log2(hi)) if hi > 0 else 1.0
+        while hi >= r:
+            r *= 2.0
+        if not clean:
+            x = x[np.isfinite(x)]
+        b = (x * (FINE_BINS / r)).astype(np.intp)  # exact: x >= 0 and a power-of-two scale (floor = truncation)
+        return r, hi, np.bincount(b, minlength=FINE_BINS)
+
+    def _merge_counts(self, j: int, r: float, hi: float, counts: np.ndarray) -> None:
+        """Add one chunk's counts of joint j at range ``r`` to the sweep's (under the lock): the smaller range
+        doubles (pairs of bins merged, exactly) until both agree. The sweep's range ends as the least power of
+        two above its largest value (1 when every value is 0), whatever the order of the chunks: zeros lie in
+        bin 0 at any range."""
+        if hi == 0.0:  # every value 0
+            self.counts[j, 0] += counts[0]
+            if self.range[j] == 0.0:
+                self.range[j] = 1.0
+            return
+        if self._zero_only[j]:  # nothing counted yet, or zeros only
             self.range[j] = r
-            x = per_pose[finite[:, j], j]
-            b = np.floor(x * (FINE_BINS / r)).astype(np.int64)  # exact: a power-of-two scale
-            self.counts[j] += np.bincount(b, minlength=FINE_BINS)
+            self.counts[j] += counts
+            self._zero_only[j] = False
+            return
+        mine = self.range[j]
+        while mine < r:
+            _halve(self.counts[j])
+            mine *= 2.0
+        while r < mine:
+            _halve(counts)
+            r *= 2.0
+        self.range[j] = mine
+        self.counts[j] += counts
 
     # -- what the sweep reports ------------------------------------------------------------------------------
     def worst_flat(self) -> np.ndarray:
@@ -140,9 +225,9 @@ class SweepSummary:
     def candidates(self) -> tuple[np.ndarray, np.ndarray]:
         """(flat indices (c,), tau rows (c x nq)), sorted by flat index."""
         with self._lock:
-            if len(self._cand) != 1:
-                if not self._cand:
-                    return np.zeros(0, np.int64), np.zeros((0, self.nq))
+            if not self._cand:
+                return np.zeros(0, np.int64), np.zeros((0, self.nq))
+            if len(self._cand) != 1 or not self._normal:
                 self._merge()
             return self._cand[0]
 
@@ -200,9 +285,10 @@ class SweepSummary:
         return np.arange(nb + 1) * (g * width), c.reshape(nb, g).sum(axis=1)
 
 
-def _argmax(flat: np.ndarray) -> np.ndarray:
-    """np.argmax per column (the first maximum; a NaN is the maximum)."""
-    return np.argmax(flat, axis=0)
+def _halve(c: np.ndarray) -> None:
+    """Fine counts at twice the range, in place: pairs of bins merged (exact: the bins are nested)."""
+    c[: FINE_BINS // 2] = c[0::2] + c[1::2]
+    c[FINE_BINS // 2:] = 0
 
 
 def _beats(v: float, f: int, best: float, best_f: int) -> bool:

@@ -422,7 +422,8 @@ def register(subparsers) -> None:
     p.add_argument("--tolerance", type=float, help="largest drift allowed, rad or m (default 1e-6)")
     p.add_argument("--method", default="kernel", choices=("kernel", "jacobian", "recursive"),
                    help="analytic engine: the sweep kernel (default) or analysis.statics' methods")
-    p.add_argument("--chunk", type=int, default=100_000, metavar="N", help="poses per chunk / Dask task (default 1e5)")
+    p.add_argument("--chunk", type=int, metavar="N",
+                   help="poses per chunk / Dask task (default 131072: two of the blocks random poses are drawn in)")
     p.add_argument("--threads", type=int, metavar="N", help="local threads for the chunks (default: all cores)")
     p.add_argument("--scheduler", metavar="tls://HOST:PORT",
                    help="run the chunks on this Dask scheduler (default: locally, in-process). The scheduler and "
