@@ -10,6 +10,7 @@ judged horizon marked (the time after it shaded: not judged).
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,21 +32,111 @@ def default_size(ncases: int) -> tuple[int, int]:
     return DEFAULT_WIDTH, PANEL_HEIGHT * max(ncases, 1) + EXTRA_HEIGHT
 
 
-def new_figure(width: int, height: int, *, dpi: int = 100):
+def new_figure(width: int, height: int, *, dpi: int = 100, layout: str | None = "constrained"):
     """A matplotlib Figure of ``width`` x ``height`` pixels on the Agg canvas (no display), constrained layout:
-    titles, labels and legends outside the axes get room of their own instead of overprinting."""
+    titles, labels and legends outside the axes get room of their own instead of overprinting.
+
+    ``layout=None``: no layout engine; the caller places its axes (`fit_axes`: the same room for the
+    decorations, measured once instead of at every draw, and one draw per picture instead of two)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, layout="constrained")
+    fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, layout=layout)
     FigureCanvasAgg(fig)
     return fig
 
 
+LEGEND_GAP = 5.0  # px between the x axis' labels and a legend placed below them
+
+
+def fit_axes(ax, cell=None, *, pad: float = 4.0, legend_below: bool = False, passes: int = 3) -> bool:
+    """Place ``ax`` so that everything drawn around it (tick labels, axis labels, title, legend) lies inside
+    ``cell`` (x0, y0, x1, y1 in figure pixels, default the whole figure), ``pad`` pixels in: what constrained
+    layout guarantees for one axes, measured from the artists themselves (their extents in this renderer), the
+    axes' edges on whole pixels.
+
+    ``legend_below``: the axes' legend hangs under everything else (its x axis' tick labels and label),
+    `LEGEND_GAP` px lower, centred under the axes: never on the data. Measures again after a move until nothing
+    moves (ticks can change with the axes' size), at most ``passes`` times. Returns False when the decorations
+    cannot fit (the axes would all but vanish): the caller lays it out another way."""
+    from matplotlib.transforms import offset_copy
+
+    fig = ax.figure
+    r = fig.canvas.get_renderer()
+    W, H = fig.bbox.width, fig.bbox.height
+    x0, y0, x1, y1 = cell if cell is not None else (0.0, 0.0, W, H)
+    legend = ax.get_legend() if legend_below else None
+    if legend is not None:
+        legend.set_in_layout(False)  # measured on its own: it goes under the rest
+        legend.set_loc("upper center")
+    for k in range(max(passes, 1) + 1):
+        a, b = ax.bbox, ax.get_tightbbox(r)
+        drop = 0.0
+        if legend is not None:
+            under = a.y0 - b.y0 + LEGEND_GAP  # from the axes' bottom to the legend's top, px
+            legend.set_bbox_to_anchor((0.5, 0.0), transform=offset_copy(ax.transAxes, fig=fig, x=0.0, y=-under,
+                                                                          units="dots"))
+            lb = legend.get_window_extent(r)
+            drop = LEGEND_GAP + lb.height
+            if lb.width > x1 - x0 - 2 * pad:
+                return False
+        left, right = round(x0 + pad + (a.x0 - b.x0)), round(x1 - pad - (b.x1 - a.x1))
+        bottom, top = round(y0 + pad + drop + (a.y0 - b.y0)), round(y1 - pad - (b.y1 - a.y1))
+        if right - left < 0.2 * (x1 - x0) or top - bottom < 0.2 * (y1 - y0):
+            return False
+        if max(abs(left - a.x0), abs(right - a.x1), abs(bottom - a.y0), abs(top - a.y1)) < 0.5:
+            return True
+        if k == passes:
+            return False
+        ax.set_position([left / W, bottom / H, (right - left) / W, (top - bottom) / H])
+    return False
+
+
+class DriftPlots:
+    """The report's drift plots (`drift_plot`), drawn one after another on ONE figure and axes: the axes' ticks
+    (matplotlib builds a tick from many objects) and the canvas are made once, each plot's curves, lines,
+    legend, limits and texts replaced, the axes placed by `fit_axes` from where the last plot left them.
+    The pictures are those of `drift_plot` on a fresh figure (tests/test_plots.py)."""
+
+    def __init__(self, width: int = 480, height: int = 360, *, dpi: int = 100):
+        self.width, self.height, self.dpi = width, height, dpi
+        self.fig = self.ax = None
+
+    def _axes(self):
+        if self.fig is None:
+            self.fig = new_figure(self.width, self.height, dpi=self.dpi, layout=None)
+            self.ax = self.fig.add_axes((0.12, 0.45, 0.84, 0.48))
+            return self.ax
+        ax = self.ax
+        for artist in (*ax.lines, *ax.patches, *ax.collections, *ax.texts, *ax.images):
+            artist.remove()
+        if ax.get_legend() is not None:
+            ax.get_legend().remove()
+        ax.set_autoscale_on(True)
+        ax.relim()
+        return ax
+
+    def save(self, result, out, *, title: str = "") -> Path:
+        """Draw the drift plot of ``result`` and write it to ``out`` (a palette PNG). Returns the path."""
+        ax = self._axes()
+        draw_panel(ax, result_panel(result, title=title), legend="below", fontsize=6.5)
+        fig = self.fig
+        if not fit_axes(ax, legend_below=True):  # decorations too large for a fixed place: a figure of its own
+            self.fig = self.ax = None
+            legend = ax.get_legend()
+            legend.set_in_layout(True)
+            legend.set_bbox_to_anchor((0.5, -0.2), transform=ax.transAxes)
+            fig.set_layout_engine("constrained")
+        out = Path(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        return save_figure(fig, out, dpi=self.dpi, palette=64)  # a palette PNG is a fraction of the size
+
+
 DRAW_CEILING = 1e100  # rad | m: drifts beyond it (a run that diverged) are drawn at it
+MINOR_DECADES = 6  # a log axis spanning more decades has no minor ticks (matplotlib drops them above 10)
 
 
 def save_figure(fig, path, *, dpi: int, palette: int | None = None) -> Path:
@@ -60,26 +151,82 @@ def save_figure(fig, path, *, dpi: int, palette: int | None = None) -> Path:
 
     path = check_output_file(path)
     fmt = path.suffix.lower().lstrip(".") or "png"
-    buf = io.BytesIO()
-    fig.savefig(buf, dpi=dpi, format=fmt)
-    data = buf.getvalue()
+    data = None
     if palette and fmt == "png":
-        try:
-            from PIL import Image
-
-            im = Image.open(io.BytesIO(data)).convert("RGB")
-            small = io.BytesIO()
-            im.quantize(colors=palette, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(
-                small, format="PNG", optimize=True)
-            data = small.getvalue()
-        except Exception:  # no Pillow, or it failed: keep the full-colour PNG
-            pass
+        data = palette_png(fig, dpi=dpi, colors=palette)
+    if data is None:
+        buf = io.BytesIO()
+        fig.savefig(buf, dpi=dpi, format=fmt)
+        data = buf.getvalue()
     return write_atomic(path, data)
+
+
+def palette_png(fig, *, dpi: int, colors: int) -> bytes | None:
+    """``fig`` drawn at ``dpi`` and written as a PNG of ``colors`` colours (Pillow's median cut, no dithering),
+    straight from the canvas' pixels (the same pixels savefig would write; no PNG encoded and decoded on the
+    way); None without Pillow or when it fails (the caller writes the full-colour PNG)."""
+    import io
+
+    try:
+        import numpy as np
+        from PIL import Image
+
+        if fig.dpi != dpi:
+            fig.set_dpi(dpi)
+        fig.canvas.draw()
+        rgb = np.asarray(fig.canvas.buffer_rgba())[:, :, :3]
+        out = io.BytesIO()
+        Image.fromarray(np.ascontiguousarray(rgb)).quantize(
+            colors=colors, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(
+            out, format="PNG", optimize=True)
+        return out.getvalue()
+    except Exception:  # no Pillow, or it failed: keep the full-colour PNG
+        return None
 
 
 def joint_unit(kind: str) -> str:
     """The unit of a joint's q and drift: 'm' (prismatic) or 'rad' (revolute)."""
     return "m" if kind == PRISMATIC else "rad"
+
+
+_MATHTEXT = re.compile(r"\$\\mathdefault\{(.*)\}\$")
+_POWER = re.compile(r"\^\{([-+]?[0-9.]+)\}")
+_SUPERSCRIPT = str.maketrans("0123456789-+.", "\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079\u207b\u207a\u00b7")
+
+
+def _plain(label: str) -> str:
+    """A log tick label of matplotlib's (mathtext: ``$\\mathdefault{10^{-6}}$``) as plain text (10\u207b\u2076): no
+    mathtext parser per label; anything else is returned as it was."""
+    m = _MATHTEXT.fullmatch(label)
+    if not m:
+        return label
+    inner = _POWER.sub(lambda p: p.group(1).translate(_SUPERSCRIPT), m.group(1).replace("\\times", "\u00d7"))
+    if any(c in inner for c in "\\{}^$_"):
+        return label
+    return inner[:1].replace("-", "\u2212") + inner[1:]
+
+
+def _log_formatter_class():
+    from matplotlib.ticker import LogFormatterSciNotation
+
+    class _PlainLog(LogFormatterSciNotation):
+        """matplotlib's log-axis labels (the same ticks labelled, the same values) in plain text."""
+
+        def __call__(self, x, pos=None):
+            return _plain(super().__call__(x, pos))
+
+    return _PlainLog
+
+
+def PlainLogFormatter():  # noqa: N802 - a class made on first use (matplotlib is imported only when drawing)
+    """A `matplotlib.ticker.LogFormatterSciNotation` whose labels are plain text (10\u207b\u2076, 5\u00d710\u207b\u2077)."""
+    global _PLAIN_LOG
+    if _PLAIN_LOG is None:
+        _PLAIN_LOG = _log_formatter_class()
+    return _PLAIN_LOG()
+
+
+_PLAIN_LOG = None
 
 
 # -- drift panels (one per case), shared by `eqcheck plot` and the report ----------------------------
@@ -144,10 +291,16 @@ def draw_panel(ax, panel: Panel, *, legend: str = "right", fontsize: float = 8) 
         hi = max(float(pos.max()) if pos.size else tol, tol)
         bottom = panel.floor if panel.floor > 0 else lo / 10
         ax.set_yscale("log")
+        ax.yaxis.set_major_formatter(PlainLogFormatter())
+        if math.log10(hi * 5) - math.log10(bottom / 3) > MINOR_DECADES:  # a comb of marks too close to read
+            from matplotlib.ticker import NullLocator
+
+            ax.yaxis.set_minor_locator(NullLocator())
         ax.set_ylim(bottom / 3, hi * 5)
     else:
         bottom = 0.0
         top = max(tol, float(pos.max()) if pos.size else 0.0) * 1.15
+        ax.set_yscale("linear")  # (an axes used before may be logarithmic)
         ax.set_ylim(-0.04 * top, top)
     ys = [np.where(np.isnan(y) | (y > panel.floor), y, bottom) for y in ys]
     groups: list = []  # [index of the first curve, members]
@@ -191,7 +344,7 @@ def draw_panel(ax, panel: Panel, *, legend: str = "right", fontsize: float = 8) 
                    label=f"judged horizon {hz:.4g} s" + (" (the whole run)" if whole else ""))
         if not whole:
             ax.axvspan(hz, t_end, color="0.85", alpha=0.6, lw=0, label="not judged (round-off amplified)")
-    ax.set_title(panel.title, fontsize=fontsize + 2.5, loc="left")
+    ax.set_title(panel.title, fontsize=fontsize + 2.5, loc="left", y=1.0)  # above the axes: no top decorations
     ax.set_xlabel("simulated time t [s]", fontsize=fontsize + 1)
     ax.set_ylabel(f"|q(t) \u2212 q0| [{unit}]", fontsize=fontsize + 1)
     ax.tick_params(labelsize=fontsize)
@@ -406,9 +559,4 @@ def result_panel(result, *, title: str = "") -> Panel:
 
 def drift_plot(result, out: Path, *, title: str = "", width: int = 480, height: int = 360) -> Path:
     """|q(t) - q0| per joint for tau_eq (solid) and the claim (dashed), log scale, tolerance, horizon (a PNG)."""
-    dpi = 100
-    fig = new_figure(width, height, dpi=dpi)
-    draw_panel(fig.add_subplot(1, 1, 1), result_panel(result, title=title), legend="below", fontsize=6.5)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    return save_figure(fig, out, dpi=dpi, palette=64)  # a palette PNG is a fraction of the size
+    return DriftPlots(width, height).save(result, out, title=title)
