@@ -304,6 +304,32 @@ class StaticKernel:
             program.run(q_joint, out, s0, min(s0 + block, m))
         return out
 
+    def reference(self, q_joint: np.ndarray) -> np.ndarray:
+        """`evaluate` the slow way: the traced operations replayed one by one as recorded (every negation, every
+        repeated operation, a fresh array each), tau (ncolumn x nq x m). What the cleaned program must equal bit
+        for bit (tests/test_kernel.py); not for use in a sweep."""
+        q_joint = np.asarray(q_joint, float)
+        tape = _Tape()
+        outputs = self._trace(tape)
+        vals = {ident: q_joint[j] for j, ident in tape.inputs.items()}
+        for code, o, a, b in tape.ops:
+            f = _UFUNC[code]
+            if code in _BINARY:
+                vals[o] = f(vals[a], vals[b])
+            elif code in ("adds", "muls"):
+                vals[o] = f(vals[a], b)
+            elif code == "rsubs":
+                vals[o] = f(b, vals[a])
+            else:
+                vals[o] = f(vals[a])
+        out = np.zeros((len(self.columns), self.nq, q_joint.shape[1]))
+        for (ci, j), v in outputs.items():
+            if isinstance(v, _Sym):
+                out[ci, j] = -vals[v.id]
+            elif v is not None:
+                out[ci, j] = -v
+        return out
+
     @property
     def program(self) -> "_Program":
         """The traced operations (built on first use; `_Program`)."""

@@ -152,3 +152,52 @@ def test_cli_default_npz_is_the_summary(tmp_path):
     np.testing.assert_array_equal(da["worst_tau"], db["worst_tau"])
     per_pose = np.abs(db["tau"]).max(axis=1)
     np.testing.assert_allclose(da["abs_tau_max"], per_pose.max(axis=0), rtol=1e-6)
+
+
+def _state(s: SweepSummary):
+    idx, rows = s.candidates()
+    return [s.best, s.best_flat, s.best_tau, s.lo, s.hi, s.range, s.counts, idx, rows]
+
+
+@pytest.mark.parametrize("npay", [1, 3])
+def test_joint_major_accumulation_is_the_same_summary(npay):
+    """`add_joint_major` (what the sweep engine feeds) gives bit for bit what `add` gives, in any chunk order and
+    from any thread: ties, exact zeros, a NaN and an infinity included."""
+    rng = np.random.default_rng(npay)
+    tau = np.round(rng.normal(size=(5000, npay, 4)) * np.array([1.0, 5.0, 0.0, 30.0]), 2)  # ties; joint 2 all 0
+    tau[1234, 0, 1] = np.nan
+    tau[4000, npay - 1, 3] = -np.inf
+    spans = [(a, min(a + 700, 5000)) for a in range(0, 5000, 700)]
+    ref = SweepSummary(5000, npay, 4, ncandidate=7)
+    for s0, s1 in spans:
+        ref.add(s0, tau[s0:s1])
+    for order in (None, 3):
+        sp = list(spans)
+        if order is not None:
+            np.random.default_rng(order).shuffle(sp)
+        s = SweepSummary(5000, npay, 4, ncandidate=7)
+        with ThreadPoolExecutor(2) as ex:
+            list(ex.map(lambda p: s.add_joint_major(p[0], np.ascontiguousarray(tau[p[0]:p[1]].transpose(1, 2, 0))),
+                        sp))
+        for a, b in zip(_state(s), _state(ref)):
+            assert np.array_equal(a, b, equal_nan=True)
+    with pytest.raises(ValueError, match="expected shape"):
+        s.add_joint_major(0, tau[:10])  # pose-major given where joint-major is expected
+
+
+def test_histogram_range_does_not_depend_on_a_first_chunk_of_zeros():
+    """A joint whose first chunk is all zeros and whose other values are tiny (a joint that carries round-off
+    only): its range is the least power of two above its largest value whatever the order, and every value
+    lies in the bins np.histogram puts it in."""
+    tau = np.zeros((3000, 1, 1))
+    tau[1000:, 0, 0] = np.linspace(1e-16, 7e-15, 2000)
+    for order in ([0, 1, 2], [2, 1, 0], [1, 0, 2]):
+        s = SweepSummary(3000, 1, 1)
+        for k in order:
+            s.add(1000 * k, tau[1000 * k:1000 * (k + 1)])
+        assert s.range[0] == 2.0 ** np.ceil(np.log2(7e-15)) and s.counts.sum() == 3000
+        edges, counts = s.histogram(0)
+        assert np.array_equal(counts, np.histogram(tau[:, 0, 0], bins=edges)[0]) and counts[0] >= 1000
+    zeros = SweepSummary(10, 1, 1)
+    zeros.add(0, np.zeros((10, 1, 1)))
+    assert zeros.range[0] == 1.0 and zeros.histogram(0)[1].tolist() == [10]
