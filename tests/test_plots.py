@@ -250,3 +250,136 @@ def test_sweep_help_lists_the_units_it_accepts():
     assert m, line
     assert set(m.group(1).split(" | ")) == set(units.ANGLE)
     assert set(m.group(2).split(" | ")) == set(units.LENGTH)
+
+
+# ---------------------------------------------------------------------------------- layouts without an engine
+@pytest.fixture(scope="module")
+def shipped_results():
+    from eqcheck.sim.check import check_scenario
+
+    out = []
+    for f in sorted((REPO / "models" / "scenarios").glob("*.toml")):
+        out += [r for r in check_scenario(load_scenario(f)) if r.analytic is not None]
+    return out
+
+
+def _inside(box, width, height) -> bool:
+    return box.x0 >= -0.5 and box.y0 >= -0.5 and box.x1 <= width + 0.5 and box.y1 <= height + 0.5
+
+
+def test_report_drift_plots_keep_their_layout_without_a_layout_engine(shipped_results, tmp_path):
+    """Every drift plot of the shipped report, drawn on ONE reused figure placed by fit_axes (no constrained
+    layout): the legend under the x labels and inside the picture, the title above the axes, the y labels
+    inside, nothing over the data; and each picture is pixel for pixel the one a fresh figure gives."""
+    from PIL import Image
+
+    from eqcheck.report.plots import DriftPlots, drift_plot
+
+    plots = DriftPlots(480, 360)
+    for k, r in enumerate(shipped_results):
+        path = plots.save(r, tmp_path / f"reused{k}.png")
+        fig, ax = plots.fig, plots.ax
+        assert fig.get_layout_engine() is None, r.case.name
+        rd = _drawn(fig)
+        box, legend = ax.get_window_extent(rd), ax.get_legend().get_window_extent(rd)
+        xlabels, ylabels = ax.xaxis.get_tightbbox(rd), ax.yaxis.get_tightbbox(rd)
+        title = ax.title.get_window_extent(rd)
+        assert legend.y1 <= xlabels.y0 and legend.y1 <= box.y0, r.case.name  # under the axes and its x labels
+        assert title.y0 >= box.y1 - 1 and ylabels.x1 <= box.x0 + 1
+        for part in (legend, xlabels, ylabels, title):
+            assert _inside(part, 480, 360), (r.case.name, part)
+        assert ax.get_ylabel().startswith("|q(t)") and "horizon" in " ".join(_legend_labels(ax))
+        fresh = drift_plot(r, tmp_path / f"fresh{k}.png")
+        assert np.array_equal(np.asarray(Image.open(path).convert("RGB")), np.asarray(Image.open(fresh).convert("RGB")))
+
+
+def test_fit_axes_says_when_the_decorations_cannot_fit():
+    """Negative control: a cell too small for the labels is refused (the caller then uses constrained layout)."""
+    from eqcheck.report.plots import fit_axes
+
+    fig = new_figure(480, 360, layout=None)
+    ax = fig.add_axes((0.1, 0.1, 0.8, 0.8))
+    ax.set_xlabel("x label")
+    ax.set_ylabel("y label")
+    ax.set_title("a title")
+    assert fit_axes(ax)
+    assert not fit_axes(ax, (0, 0, 60, 50))
+
+
+def test_sweep_map_fit_layout_keeps_every_panel_in_its_place(rated_model):
+    """The map laid out by fit_axes: every panel with its title, labels, colour bar and legend inside the figure
+    and under the figure title, no two panels' decorations overlapping, legends under their axes."""
+    from matplotlib.transforms import Bbox
+
+    from eqcheck.analysis.sweep import make_spec, sweep
+    from eqcheck.models.mjcf import load_arm
+
+    deg = np.pi / 180
+    arm = load_arm(REPO / "models" / "seed_arm_rr.toml")
+    maps = {
+        "heat": _sweep(rated_model, {"j1": (0.0, 180 * deg, 5 * deg), "j2": (-90 * deg, 90 * deg, 5 * deg)},
+                       payload=("link2", (0.3, 0, 0), (0.0, 0.25, 0.5))),
+        "constant": _sweep(REPO / "models" / "seed_arm_pr.toml", {"joint1": (0.0, 0.2, 0.02),
+                                                                   "joint2": (-90 * deg, 90 * deg, 10 * deg)}),
+        "curve": _sweep(rated_model, {"j1": (0.0, 180 * deg, 5 * deg)}),
+        "histograms": sweep(arm, make_spec(arm, samples=5000, seed=1), threads=1),
+    }
+    for name, res in maps.items():
+        fig = map_figure(res)
+        assert fig.get_layout_engine() is None, name
+        r = _drawn(fig)
+        w, h = fig.bbox.width, fig.bbox.height
+        sup = fig._suptitle.get_window_extent(r)
+        panels = [ax for ax in fig.axes if ax.get_title()]
+        bars = [ax for ax in fig.axes if not ax.get_title()]
+        assert len(panels) == len(res.joint_names)
+        boxes = []
+        for ax in panels:
+            mine = [b for b in bars if abs(b.get_position().y0 - ax.get_position().y0) < 1e-9
+                    and b.get_position().x0 > ax.get_position().x1]
+            box = Bbox.union([ax.get_tightbbox(r)] + [b.get_tightbbox(r) for b in mine])
+            assert _inside(box, w, h) and box.y1 <= sup.y0 + 0.5, name
+            if ax.get_legend() is not None and name in ("heat", "curve"):
+                assert ax.get_legend().get_window_extent(r).y1 <= ax.xaxis.get_tightbbox(r).y0, name
+            for b in mine:
+                assert b.get_window_extent(r).x0 >= ax.get_window_extent(r).x1  # the bar beside, not on, the map
+            boxes.append(box)
+        for i, a in enumerate(boxes):
+            assert not any(_overlap(a, b) for b in boxes[i + 1:]), name
+        assert _inside(sup, w, h)
+
+
+def test_the_map_drawn_from_its_arrays_is_the_same_picture(rated_model, tmp_path):
+    """MapData survives its trip to the drawing child (an .npz read with allow_pickle=False): the same PNG."""
+    import io
+
+    from eqcheck.report.plots import MapData, plot_map
+
+    deg = np.pi / 180
+    res = _sweep(rated_model, {"j1": (0.0, 180 * deg, 5 * deg), "j2": (-90 * deg, 90 * deg, 5 * deg)},
+                 payload=("link2", (0.3, 0, 0), (0.0, 0.25, 0.5)))
+    buf = io.BytesIO()
+    np.savez(buf, **MapData.of(res).to_arrays())
+    with np.load(io.BytesIO(buf.getvalue()), allow_pickle=False) as a:
+        back = MapData.from_arrays(a)
+    a = plot_map(res, tmp_path / "a.png")
+    b = plot_map(back, tmp_path / "b.png")
+    assert a.read_bytes() == b.read_bytes()
+
+
+def test_log_tick_labels_in_plain_text_are_the_numbers():
+    from eqcheck.report.plots import PlainLogFormatter, _plain
+
+    sup = str.maketrans("\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079\u207b", "0123456789-")
+    fig = new_figure(300, 300, layout=None)
+    ax = fig.add_subplot()
+    ax.set_yscale("log")
+    ax.set_ylim(1e-13, 1e-4)
+    f = PlainLogFormatter()
+    f.set_axis(ax.yaxis)
+    f.set_locs(ax.yaxis.get_majorticklocs())
+    for x in (1e-12, 1e-6, 1.0, 1e3):
+        text = f(x)
+        assert "$" not in text and float("1e" + text[2:].translate(sup)) == x
+    assert _plain(r"$\mathdefault{5\times10^{-7}}$") == "5\u00d710\u207b\u2077"
+    assert _plain(r"$\mathdefault{\alpha}$") == r"$\mathdefault{\alpha}$"  # anything else stays as it was

@@ -52,7 +52,8 @@ def new_figure(width: int, height: int, *, dpi: int = 100, layout: str | None = 
 LEGEND_GAP = 5.0  # px between the x axis' labels and a legend placed below them
 
 
-def fit_axes(ax, cell=None, *, pad: float = 4.0, legend_below: bool = False, passes: int = 3) -> bool:
+def fit_axes(ax, cell=None, *, pad: float = 4.0, legend_below: bool = False, passes: int = 3,
+             companions=()) -> bool:
     """Place ``ax`` so that everything drawn around it (tick labels, axis labels, title, legend) lies inside
     ``cell`` (x0, y0, x1, y1 in figure pixels, default the whole figure), ``pad`` pixels in: what constrained
     layout guarantees for one axes, measured from the artists themselves (their extents in this renderer), the
@@ -60,8 +61,10 @@ def fit_axes(ax, cell=None, *, pad: float = 4.0, legend_below: bool = False, pas
 
     ``legend_below``: the axes' legend hangs under everything else (its x axis' tick labels and label),
     `LEGEND_GAP` px lower, centred under the axes: never on the data. Measures again after a move until nothing
-    moves (ticks can change with the axes' size), at most ``passes`` times. Returns False when the decorations
-    cannot fit (the axes would all but vanish): the caller lays it out another way."""
+    moves (ticks can change with the axes' size), at most ``passes`` times. ``companions``: (axes, gap, width)
+    placed at the right of ``ax``, as high as it, ``gap`` px away and ``width`` px wide (a colour bar), their
+    decorations inside the cell too. Returns False when the decorations cannot fit (the axes would all but
+    vanish): the caller lays it out another way."""
     from matplotlib.transforms import offset_copy
 
     fig = ax.figure
@@ -72,8 +75,13 @@ def fit_axes(ax, cell=None, *, pad: float = 4.0, legend_below: bool = False, pas
     if legend is not None:
         legend.set_in_layout(False)  # measured on its own: it goes under the rest
         legend.set_loc("upper center")
+    from matplotlib.transforms import Bbox
+
     for k in range(max(passes, 1) + 1):
-        a, b = ax.bbox, ax.get_tightbbox(r)
+        a = ax.bbox
+        for cax, gap, wide in companions:
+            cax.set_position([(a.x1 + gap) / W, a.y0 / H, wide / W, a.height / H])
+        b = Bbox.union([ax.get_tightbbox(r)] + [cax.get_tightbbox(r) for cax, _, _ in companions])
         drop = 0.0
         if legend is not None:
             under = a.y0 - b.y0 + LEGEND_GAP  # from the axes' bottom to the legend's top, px
@@ -438,45 +446,142 @@ def _payload_text(masses) -> str:
     return "no payload" if m.size == 0 or m[0] == 0 else f"payload {m[0]:g} kg"
 
 
-def map_figure(result, *, angle_unit: str = "deg", length_unit: str = "m", title: str = ""):
+MAP_DPI = 110  # the sweep map is drawn (and written) at this resolution
+TICK_BINS = 8  # at most this many intervals between the ticks of a map's axis (matplotlib's 'auto' gives ~9 here)
+
+
+@dataclass(frozen=True, eq=False)
+class MapData:
+    """What the map of a sweep shows (SI), taken from a `analysis.sweep.SweepResult` (`of`): small arrays that
+    can be handed to another process (`to_arrays` / `from_arrays`: plain numpy arrays, no pickle).
+
+    ``swept`` the swept joints' indices; ``axis_values`` per joint its grid values (grid sweeps); ``pose_map``
+    (npose x nq) the worst payload's |tau| per pose, only for a grid of 1 or 2 swept joints (else None);
+    ``hi`` (nq,) the largest |tau_j|; ``worst``: per joint {"abs_tau", "payload_mass", "q"} of its worst case;
+    ``hist_edges`` / ``hist_counts``: per joint the histogram of the worst payload's |tau_j| per pose."""
+
+    mode: str
+    npose: int
+    grid_shape: tuple
+    swept: tuple
+    axis_values: tuple
+    joint_names: tuple
+    joint_kinds: tuple
+    capacity: np.ndarray
+    hi: np.ndarray
+    payload_masses: np.ndarray
+    pose_map: np.ndarray | None
+    worst: tuple
+    hist_edges: tuple
+    hist_counts: tuple
+
+    @classmethod
+    def of(cls, result) -> MapData:
+        spec = result.spec
+        swept = tuple(int(j) for j in spec.swept_joints)
+        mapped = spec.mode == "grid" and len(swept) in (1, 2)
+        worst = tuple({"abs_tau": w["abs_tau"], "payload_mass": w["payload_mass"], "q": list(w["q"])}
+                      for w in result.worst())
+        hists = [result.histogram(j) for j in range(len(result.joint_names))]
+        return cls(spec.mode, int(spec.npose), tuple(int(n) for n in spec.grid_shape), swept,
+                   tuple(np.asarray(a.values(), float) for a in spec.axes), tuple(result.joint_names),
+                   tuple(result.joint_kinds), np.asarray(result.capacity, float), np.asarray(result.summary.hi, float),
+                   np.asarray(result.payload_masses, float),
+                   np.asarray(result.pose_map(), float) if mapped else None, worst,
+                   tuple(np.asarray(e, float) for e, _ in hists), tuple(np.asarray(c, np.int64) for _, c in hists))
+
+    def to_arrays(self) -> dict:
+        """Named numpy arrays (numbers and unicode text only: `numpy.load` reads them with allow_pickle=False)."""
+        nq = len(self.joint_names)
+        out = {"mode": np.array(self.mode), "npose": np.array(self.npose, np.int64),
+               "grid_shape": np.array(self.grid_shape, np.int64), "swept": np.array(self.swept, np.int64),
+               "joint_names": np.array(self.joint_names, dtype=str), "joint_kinds": np.array(self.joint_kinds, dtype=str),
+               "capacity": self.capacity, "hi": self.hi, "payload_masses": self.payload_masses,
+               "worst_abs_tau": np.array([w["abs_tau"] for w in self.worst], float),
+               "worst_payload_mass": np.array([w["payload_mass"] for w in self.worst], float),
+               "worst_q": np.array([w["q"] for w in self.worst], float).reshape(nq, -1)}
+        if self.pose_map is not None:
+            out["pose_map"] = self.pose_map
+        for j in range(nq):
+            out[f"axis_values_{j}"] = self.axis_values[j]
+            out[f"hist_edges_{j}"] = self.hist_edges[j]
+            out[f"hist_counts_{j}"] = self.hist_counts[j]
+        return out
+
+    @classmethod
+    def from_arrays(cls, a) -> MapData:
+        names = tuple(str(x) for x in a["joint_names"])
+        nq = len(names)
+        worst = tuple({"abs_tau": float(a["worst_abs_tau"][j]), "payload_mass": float(a["worst_payload_mass"][j]),
+                       "q": [float(x) for x in a["worst_q"][j]]} for j in range(nq))
+        return cls(str(a["mode"]), int(a["npose"]), tuple(int(n) for n in a["grid_shape"]),
+                   tuple(int(j) for j in a["swept"]), tuple(np.asarray(a[f"axis_values_{j}"]) for j in range(nq)),
+                   names, tuple(str(x) for x in a["joint_kinds"]), np.asarray(a["capacity"]), np.asarray(a["hi"]),
+                   np.asarray(a["payload_masses"]), np.asarray(a["pose_map"]) if "pose_map" in a else None, worst,
+                   tuple(np.asarray(a[f"hist_edges_{j}"]) for j in range(nq)),
+                   tuple(np.asarray(a[f"hist_counts_{j}"]) for j in range(nq)))
+
+
+def map_figure(result, *, angle_unit: str = "deg", length_unit: str = "m", title: str = "", layout: str = "fit"):
     """The headroom map of a sweep (a matplotlib Figure): heat maps over the two swept joints (a grid with 2
     swept joints), curves (1), or per-joint histograms of |tau| (anything else). The colour is the headroom
     (capacity - |tau|, diverging at 0: red = beyond the motor) of rated joints and |tau| of unrated ones, the
-    worst over the payloads. A joint whose value is the same in every pose shows that value, not a flat map."""
+    worst over the payloads. A joint whose value is the same in every pose shows that value, not a flat map.
+
+    ``layout`` "fit": each panel placed in its cell of the grid by `fit_axes` (its colour bar beside it, legends
+    under the x labels), measured once at `MAP_DPI`; "constrained": matplotlib's constrained layout (also what
+    "fit" falls back to when a panel's decorations cannot fit its cell)."""
     from matplotlib.colors import Normalize
     from matplotlib.lines import Line2D
+    from matplotlib.ticker import MaxNLocator
 
-    spec = result.spec
-    nq = len(result.joint_names)
-    swept = spec.swept_joints
-    mapped = spec.mode == "grid" and len(swept) in (1, 2)
-    absd = result.pose_map() if mapped else None  # worst payload per pose: (npose x nq); histograms otherwise
-    rated = np.isfinite(result.capacity)
-    hi = result.summary.hi
+    lean = layout == "fit"
+
+    d = result if isinstance(result, MapData) else MapData.of(result)
+    nq = len(d.joint_names)
+    swept = d.swept
+    mapped = d.mode == "grid" and len(swept) in (1, 2)
+    absd = d.pose_map if mapped else None  # worst payload per pose: (npose x nq); histograms otherwise
+    rated = np.isfinite(d.capacity)
+    hi = d.hi
     scale = float(np.max(hi[np.isfinite(hi)], initial=0.0))
     ncol = min(nq, 3) or 1
     nrow = max(1, math.ceil(nq / ncol))
-    fig = new_figure(int(480 * ncol), int(430 * nrow + 50))
-    axes = fig.subplots(nrow, ncol, squeeze=False)
-    worst = result.worst()
+    fig = new_figure(int(480 * ncol), int(430 * nrow + 50), layout=None if lean else "constrained")
+    fig.set_dpi(MAP_DPI)
+    if lean:  # the panels only (no empty axes in the last row), placed by fit_axes below
+        axes = [[fig.add_axes((0.1, 0.1, 0.8, 0.8)) if r * ncol + c < nq else None for c in range(ncol)]
+                for r in range(nrow)]
+    else:
+        axes = fig.subplots(nrow, ncol, squeeze=False)
+    bars: dict = {}  # panel axes -> its colour bar's axes (placed beside it by fit_axes)
+    below: set = set()  # panel axes whose legend hangs under the x labels
+
+    def colorbar(mesh, ax, label):
+        if not lean:
+            return fig.colorbar(mesh, ax=ax, label=label)
+        bars[ax] = fig.add_axes((0.0, 0.0, 0.01, 0.01))
+        return fig.colorbar(mesh, cax=bars[ax], label=label)
+
+    worst = d.worst
     for j in range(nq):
         ax = axes[j // ncol][j % ncol]
-        name = result.joint_names[j]
-        eff = "N" if result.joint_kinds[j] == PRISMATIC else "N m"
+        name = d.joint_names[j]
+        eff = "N" if d.joint_kinds[j] == PRISMATIC else "N m"
         what = "headroom" if rated[j] else "|tau| (unrated)"
         label = f"{what} [{eff}]"
         if mapped:
-            val = result.capacity[j] - absd[:, j] if rated[j] else absd[:, j]
+            val = d.capacity[j] - absd[:, j] if rated[j] else absd[:, j]
             constant = val.size == 0 or float(np.ptp(val)) <= CONSTANT_REL * max(scale, 1e-300)
         w = worst[j]
         star = f"worst |tau| {w['abs_tau']:.4g} {eff} ({w['payload_mass']:g} kg)"
-        if spec.mode == "grid" and len(swept) == 2:
+        if d.mode == "grid" and len(swept) == 2:
             a, b = swept
-            fa, ua = _display(result.joint_kinds[a], angle_unit, length_unit)
-            fb, ub = _display(result.joint_kinds[b], angle_unit, length_unit)
-            va, vb = spec.axes[a].values() / fa, spec.axes[b].values() / fb
-            ax.set_xlabel(f"{result.joint_names[b]} [{ub}]")
-            ax.set_ylabel(f"{result.joint_names[a]} [{ua}]")
+            fa, ua = _display(d.joint_kinds[a], angle_unit, length_unit)
+            fb, ub = _display(d.joint_kinds[b], angle_unit, length_unit)
+            va, vb = d.axis_values[a] / fa, d.axis_values[b] / fb
+            ax.set_xlabel(f"{d.joint_names[b]} [{ub}]")
+            ax.set_ylabel(f"{d.joint_names[a]} [{ua}]")
             if constant:
                 ax.set_xlim(*_cell_edges(vb))
                 ax.set_ylim(*_cell_edges(va))
@@ -484,18 +589,18 @@ def map_figure(result, *, angle_unit: str = "deg", length_unit: str = "m", title
                         transform=ax.transAxes, ha="center", va="center", fontsize=10,
                         bbox={"facecolor": "0.95", "edgecolor": "0.6"})
             else:
-                grid = val.reshape(spec.grid_shape)
+                grid = val.reshape(d.grid_shape)
                 # move the two swept axes last; the other axes have one value each
                 img = np.moveaxis(grid, (a, b), (-2, -1)).reshape(len(va), len(vb))
                 if rated[j]:  # one colour per headroom on every panel: red below 0, green above, white at 0
                     span = max(abs(float(img.min())), abs(float(img.max())), 1e-300)
                     mesh = ax.pcolormesh(vb, va, img, shading="nearest", cmap="RdYlGn",
                                          norm=Normalize(vmin=-span, vmax=span))
-                    cbar = fig.colorbar(mesh, ax=ax, label=label)
+                    cbar = colorbar(mesh, ax, label)
                     cbar.ax.set_ylim(float(img.min()), float(img.max()))  # the bar shows the values on the map
                 else:
                     mesh = ax.pcolormesh(vb, va, img, shading="nearest", cmap="viridis")
-                    fig.colorbar(mesh, ax=ax, label=label)
+                    colorbar(mesh, ax, label)
                 handles = []
                 if rated[j] and img.min() < 0 < img.max():
                     ax.contour(vb, va, img, levels=[0.0], colors="k", linewidths=1.2)
@@ -503,36 +608,55 @@ def map_figure(result, *, angle_unit: str = "deg", length_unit: str = "m", title
                 handles += ax.plot(w["q"][b] / fb, w["q"][a] / fa, "k*", ms=12, mfc="white", label=star)
                 ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.16), fontsize=7,
                           borderaxespad=0)
-        elif spec.mode == "grid" and len(swept) == 1:
+                below.add(ax)
+        elif d.mode == "grid" and len(swept) == 1:
             a = swept[0]
-            fa, ua = _display(result.joint_kinds[a], angle_unit, length_unit)
-            ax.plot(spec.axes[a].values() / fa, val, "-", label=what + (" (the same in every pose)" if constant else ""))
-            ax.set_xlabel(f"{result.joint_names[a]} [{ua}]")
+            fa, ua = _display(d.joint_kinds[a], angle_unit, length_unit)
+            ax.plot(d.axis_values[a] / fa, val, "-", label=what + (" (the same in every pose)" if constant else ""))
+            ax.set_xlabel(f"{d.joint_names[a]} [{ua}]")
             ax.set_ylabel(label)
             if rated[j]:
                 ax.axhline(0.0, color="r", lw=0.8, label="zero headroom: |tau| = capacity")
             ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), borderaxespad=0)
+            below.add(ax)
         else:
-            edges, counts = result.histogram(j)  # counted as the chunks finished (`SweepSummary`)
+            edges, counts = d.hist_edges[j], d.hist_counts[j]  # counted as the chunks finished (`SweepSummary`)
             ax.stairs(counts, edges, fill=True, color="tab:blue", alpha=0.8)
             if rated[j]:
-                ax.axvline(result.capacity[j], color="r", lw=1.2, label="capacity")
+                ax.axvline(d.capacity[j], color="r", lw=1.2, label="capacity")
                 ax.legend(fontsize=7)
-            ax.set_xlabel(f"|tau| [{eff}]" + (", the worst payload of each pose" if len(result.payload_masses) > 1
+            ax.set_xlabel(f"|tau| [{eff}]" + (", the worst payload of each pose" if len(d.payload_masses) > 1
                                                else ""))
             ax.set_ylabel("poses")
-        ax.set_title(f"{name}: worst |tau| = {w['abs_tau']:.4g} {eff}", fontsize=9)
-    for j in range(nq, nrow * ncol):
+        ax.set_title(f"{name}: worst |tau| = {w['abs_tau']:.4g} {eff}", fontsize=9, y=1.0)
+        if lean:  # ticks that do not depend on the axes' size: its decorations are measured once
+            for axis in (ax.xaxis, ax.yaxis):
+                if axis.get_scale() == "linear":
+                    axis.set_major_locator(MaxNLocator(nbins=TICK_BINS, steps=[1, 2, 2.5, 5, 10]))
+    for j in range(nq, nrow * ncol if not lean else 0):
         axes[j // ncol][j % ncol].axis("off")
-    head = title or f"{spec.mode} sweep: {sweep_size(spec.npose, len(result.payload_masses))}"
-    fig.suptitle(f"{head}\n{_payload_text(result.payload_masses)}", fontsize=10)
+    head = title or f"{d.mode} sweep: {sweep_size(d.npose, len(d.payload_masses))}"
+    sup = fig.suptitle(f"{head}\n{_payload_text(d.payload_masses)}", fontsize=10)
+    if lean:
+        r = fig.canvas.get_renderer()
+        W = fig.bbox.width
+        top = sup.get_window_extent(r).y0 - 4.0  # the panels' cells: the rest of the figure, row by row
+        cw, ch = W / ncol, top / nrow
+        for j in range(nq):
+            ax = axes[j // ncol][j % ncol]
+            row, col = divmod(j, ncol)
+            cell = (col * cw, top - (row + 1) * ch, (col + 1) * cw, top - row * ch)
+            bar = [(bars[ax], 12.0, 16.0)] if ax in bars else []
+            if not fit_axes(ax, cell, legend_below=ax in below, companions=bar):
+                return map_figure(d, angle_unit=angle_unit, length_unit=length_unit, title=title,
+                                  layout="constrained")
     return fig
 
 
 def plot_map(result, path, *, angle_unit: str = "deg", length_unit: str = "m", title: str = "") -> Path:
     """Write `map_figure` to ``path`` (PNG). Returns the path."""
     return save_figure(map_figure(result, angle_unit=angle_unit, length_unit=length_unit, title=title), path,
-                       dpi=110)
+                       dpi=MAP_DPI)
 
 
 # -- one case of a report ---------------------------------------------------------------
