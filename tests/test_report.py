@@ -322,3 +322,17 @@ def test_pictures_split_over_workers_by_model():
     assert sorted(j.out for p in parts for j in p) == sorted(j.out for j in jobs)
     assert len(_split(jobs[:3], 2)) == 1, "one model: one child"
 
+
+
+def test_an_early_renderer_child_is_used_or_let_go(tmp_path):
+    """The report starts its renderer child before the check; a backend that fails there is tried as before
+    (the outcome says why), and a child left without jobs exits."""
+    from eqcheck.report.render import prestart_render, start_render
+
+    job = PoseJob(out=str(tmp_path / "p.png"), model=str(ROOT / "models" / "pendulum.toml"), q=(0.5,), gravity=True)
+    early = prestart_render(("no-such-backend",))
+    outcome = start_render([job], backends=("no-such-backend",), workers=1, early=early)()
+    assert outcome.backend is None and outcome.reason(job.out).startswith("no picture: no OpenGL")
+    idle = prestart_render(("no-such-backend",))
+    assert start_render([], backends=("no-such-backend",), early=idle)().written == []
+    assert idle.proc.poll() is not None and not Path(idle.tmp.name).exists()

@@ -68,11 +68,7 @@ def versions() -> str:
 
 
 def cmd_report(args) -> int:
-    from eqcheck.sim.check import check_scenario
-    from eqcheck.cli.main import EXIT_FAIL, EXIT_OK, UsageError, _load, _scenarios
-    from eqcheck.cli.progress import Steps
-    from eqcheck.report.format import display_path
-    from eqcheck.report.write import entries_for, write_report
+    from eqcheck.cli.main import UsageError, _load, _scenarios
 
     if "/" in args.name or not args.name:
         raise UsageError(f"--name: a file name, not a path, got {args.name!r}")
@@ -86,6 +82,25 @@ def cmd_report(args) -> int:
     paths = _scenarios(args.scenario)
     scenarios = _load(args.scenario, overrides)
     ncases = sum(len(sc.cases) for sc in scenarios)
+    backends = () if args.no_render else tuple(b.strip() for b in args.gl.split(",") if b.strip())
+    from eqcheck.report.render import prestart_render
+
+    # the renderer child starts now: its imports and GL context are made while the cases are checked
+    early = prestart_render(backends) if ncases else None
+    try:
+        return _check_and_write(args, scenarios, paths, ncases, backends, width, height, early)
+    finally:
+        if early is not None:
+            early.cancel()  # when nothing took it (an error): it exits and its directory goes
+
+
+def _check_and_write(args, scenarios, paths, ncases, backends, width, height, early) -> int:
+    from eqcheck.cli.main import EXIT_FAIL, EXIT_OK
+    from eqcheck.cli.progress import Steps
+    from eqcheck.report.format import display_path
+    from eqcheck.report.write import entries_for, write_report
+    from eqcheck.sim.check import check_scenario
+
     steps = Steps(ncases * (1 + (not args.no_plots)) + (not args.no_render), "report", min_total=2)
     results = []
     for sc in scenarios:  # the check counts its preparation; then the plots, then the pictures
@@ -99,11 +114,10 @@ def cmd_report(args) -> int:
     if args.no_notes:
         extra.append("--no-notes")
     command = command_line(paths, args.output, args.name, extra)
-    backends = () if args.no_render else tuple(b.strip() for b in args.gl.split(",") if b.strip())
     with steps:
         out = write_report(entries, args.output, name=args.name, render=not args.no_render,
                            plots=not args.no_plots, backends=backends, width=width, height=height, command=command,
-                           json_path=args.json, versions=versions(), progress=steps.step)
+                           json_path=args.json, versions=versions(), progress=steps.step, early=early)
     n = sum(len(e.results) for e in entries)
     print(f"wrote {out.markdown} ({n} cases, {len(out.images)} images; pictures: {out.render_message})")
     if args.json:

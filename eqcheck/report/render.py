@@ -110,9 +110,66 @@ def render_poses(jobs: list[PoseJob], *, width: int = 480, height: int = 360, ba
     return start_render(jobs, width=width, height=height, backends=backends, timeout=timeout, workers=workers)()
 
 
+class EarlyChild:
+    """A renderer child started before its jobs exist (`prestart_render`): it imports MuJoCo, makes its GL
+    context and imports matplotlib while the parent is still checking, then waits for the path of its job file
+    on stdin (`start_render(..., early=...)` sends it)."""
+
+    def __init__(self, backend: str):
+        self.backend = backend
+        self.tmp = tempfile.TemporaryDirectory(prefix="eqcheck-render-")
+        self.proc = _start_child(Path(self.tmp.name) / "-", backend)
+        self.used = False
+
+    def send(self, job_file: Path):
+        """Give the child its job file; returns the process (or a reason string, as `_start_child`)."""
+        self.used = True
+        if isinstance(self.proc, str):
+            return self.proc
+        try:
+            self.proc.stdin.write(f"{job_file}\n")
+            self.proc.stdin.close()
+        except (OSError, ValueError):  # it died already: _finish_child says why
+            pass
+        self.proc.stdin = None  # closed: communicate() must not flush it
+        return self.proc
+
+    def cancel(self) -> None:
+        """No job after all: let the child exit (and wait for it), remove its directory. Never raises."""
+        if self.used:
+            return
+        self.used = True
+        try:
+            if not isinstance(self.proc, str):
+                try:
+                    self.proc.stdin.close()  # an empty line: the child exits
+                except (OSError, ValueError):
+                    pass
+                self.proc.stdin = None
+                _finish_child(self.proc, 30.0)
+        except Exception:
+            pass
+        finally:
+            self.tmp.cleanup()
+
+
+def prestart_render(backends=BACKENDS) -> EarlyChild | None:
+    """Start a renderer child with the first of ``backends`` now, its jobs to come (`EarlyChild`); None when
+    rendering is off or the child cannot be started (`start_render` then starts one itself). Never raises."""
+    if not backends:
+        return None
+    try:
+        return EarlyChild(backends[0])
+    except Exception:
+        return None
+
+
 def start_render(jobs: list[PoseJob], *, width: int = 480, height: int = 360, backends=BACKENDS,
-                 timeout: float = 120.0, workers: int = 2):
+                 timeout: float = 120.0, workers: int = 2, early: EarlyChild | None = None):
     """Start rendering in the background; returns ``finish()`` -> `RenderOutcome` (waits). Never raises.
+
+    ``early``: a child of `prestart_render` (started with ``backends[0]``): it renders the first part of the jobs
+    (all of them with ``workers=1``); without jobs it is let go.
 
     The jobs are split over up to ``workers`` child processes, the jobs of one model kept
     together (each child compiles a model once and reuses one renderer and GL context for
@@ -122,17 +179,23 @@ def start_render(jobs: list[PoseJob], *, width: int = 480, height: int = 360, ba
     child could not (no GL context, a crash, a timeout).
     """
     outcome = RenderOutcome()
+    if early is not None and (not jobs or not backends or early.backend != backends[0]):
+        early.cancel()
+        early = None
     if not jobs or not backends:
         return lambda: outcome
     try:
-        tmp = tempfile.TemporaryDirectory(prefix="eqcheck-render-")
+        tmp = early.tmp if early is not None else tempfile.TemporaryDirectory(prefix="eqcheck-render-")
         files = []
         for k, part in enumerate(_split(jobs, max(1, int(workers)))):
             f = Path(tmp.name) / f"jobs{k}.json"
             f.write_text(json.dumps({"width": int(width), "height": int(height), "jobs": [asdict(j) for j in part]}))
             files.append(f)
-        started = [(f, _start_child(f, backends[0])) for f in files]
+        started = [(f, early.send(f) if k == 0 and early is not None else _start_child(f, backends[0]))
+                   for k, f in enumerate(files)]
     except Exception as e:  # never crash the report
+        if early is not None:
+            early.cancel()
         outcome.attempts.append(f"renderer setup failed: {_one_line(e)}")
         return lambda: outcome
 
@@ -178,15 +241,18 @@ def _split(jobs: list[PoseJob], n: int) -> list[list[PoseJob]]:
 
 
 def _start_child(job_file: Path, backend: str):
+    """``python -m eqcheck.report.render JOB_FILE`` with MUJOCO_GL = ``backend``, in the job file's directory; a
+    job file named ``-``: the child waits for the path of its job file on stdin (`EarlyChild`)."""
     env = dict(os.environ)
     env["MUJOCO_GL"] = backend
     if backend in ("egl", "osmesa"):
         env["PYOPENGL_PLATFORM"] = backend
     env.setdefault("MPLBACKEND", "Agg")
     try:
-        return subprocess.Popen([sys.executable, "-P", "-m", "eqcheck.report.render", str(job_file)], env=env,
-                                cwd=str(job_file.parent), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)
+        later = job_file.name == "-"
+        return subprocess.Popen([sys.executable, "-P", "-m", "eqcheck.report.render", "-" if later else str(job_file)],
+                                env=env, cwd=str(job_file.parent), stdin=subprocess.PIPE if later else subprocess.DEVNULL,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     except OSError as e:
         return _one_line(e)
 
@@ -225,25 +291,33 @@ MOMENT_RGBA = (0.55, 0.1, 0.75, 1.0)
 COM_RGBA = (1.0, 0.8, 0.0, 1.0)
 
 
-def _child_main(job_path: str) -> int:
-    spec = json.loads(Path(job_path).read_text())
-    width, height = spec["width"], spec["height"]
+def _child_main(job_arg: str) -> int:
+    """Render the jobs of the JSON file ``job_arg``, or (``-``) of the file whose path comes on stdin: a child
+    started early makes its GL context and imports what it draws with while the parent is still checking."""
     import mujoco  # MUJOCO_GL decides the backend here
 
     # make one GL context first: a missing backend fails here, before any job
-    global ARROW_FACTOR
-    probe = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='.01' pos='0 0 -1'/></worldbody></mujoco>")
-    r = mujoco.Renderer(probe, 200, 200)
-    renderer_name = _gl_renderer_name()
-    ARROW_FACTOR = _calibrate_arrow(r, probe)
-    r.close()
+    renderer_name = _probe_gl(mujoco)
+    _warm_up_drawing()
+    if job_arg == "-":
+        job_arg = sys.stdin.readline().strip()
+        if not job_arg:  # the parent has nothing to render after all
+            print(json.dumps({"written": [], "failed": {}, "renderer": renderer_name}))
+            return 0
+    spec = json.loads(Path(job_arg).read_text())
+    width, height = spec["width"], spec["height"]
     written, failed = [], {}
     models: dict[str, tuple] = {}
+    calibrated = False
     for job in spec["jobs"]:
         out = job["out"]
         try:
             if job["model"] not in models:
                 models[job["model"]] = _load(job["model"], width, height)
+            if not calibrated:  # on the first renderer: no probe model and no context of its own
+                global ARROW_FACTOR
+                ARROW_FACTOR = _calibrate_arrow(models[job["model"]][1], models[job["model"]][0])
+                calibrated = True
             _render_job(job, *models[job["model"]], width=width, height=height)
             written.append(out)
         except Exception as e:  # one bad picture must not lose the others
@@ -257,11 +331,36 @@ def _child_main(job_path: str) -> int:
     return 0
 
 
+def _probe_gl(mujoco) -> str:
+    """Make (and free) a GL context of the backend MUJOCO_GL names: raises when it cannot. Returns the GL
+    renderer's name ("" when it cannot be read)."""
+    ctx = mujoco.GLContext(64, 64)
+    try:
+        ctx.make_current()
+        return _gl_renderer_name()
+    finally:
+        ctx.free()
+
+
+def _warm_up_drawing() -> None:
+    """Import what the overlays are drawn with (matplotlib's Figure and Agg canvas, Pillow) before the jobs come."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: F401
+        from matplotlib.figure import Figure  # noqa: F401
+        from PIL import Image  # noqa: F401
+    except Exception:  # the first picture reports it
+        pass
+
+
 ARROW_FACTOR = 1.0  # drawn length of an mjGEOM_ARROW connector / the distance asked for (measured)
 
 
 def _calibrate_arrow(rend, model) -> float:
-    """Drawn length / requested length of a connector arrow, measured in a probe picture.
+    """Drawn length / requested length of a connector arrow, measured in a probe picture (``rend``, the renderer
+    of ``model``, with nothing but the arrow in its scene).
 
     MuJoCo versions differ in how long an mjGEOM_ARROW of a given connector length is
     drawn (this one: half); measuring it keeps the arrows' lengths true to the force scale.
@@ -269,11 +368,15 @@ def _calibrate_arrow(rend, model) -> float:
     import mujoco
     import numpy as np
 
+    skybox = mujoco.mjtRndFlag.mjRND_SKYBOX
+    scn = rend.scene
+    keep = int(scn.flags[skybox])
     try:
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
         rend.update_scene(data)
-        scn = rend.scene
+        scn.ngeom = 0  # the arrow alone, on the background
+        scn.flags[skybox] = 0
         g = _next_geom(scn)
         _init(g, mujoco.mjtGeom.mjGEOM_ARROW, (1.0, 0.0, 0.0, 1.0), emission=1.0)
         mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_ARROW, 0.03, np.zeros(3), np.array([1.0, 0.0, 0.0]))
@@ -297,13 +400,28 @@ def _calibrate_arrow(rend, model) -> float:
         return float(f) if 0.2 < f < 3.0 else 1.0
     except Exception:
         return 1.0
+    finally:
+        scn.flags[skybox] = keep
+
+
+GL_RENDERER = 0x1F01  # glGetString's name of the renderer
 
 
 def _gl_renderer_name() -> str:
+    """The current GL context's renderer (glGetString). Through the GL library PyOpenGL already loaded for
+    MuJoCo's backend (its platform), not by importing PyOpenGL's GL module (~0.2 s of wrappers)."""
     try:
-        from OpenGL import GL
+        GL = sys.modules.get("OpenGL.GL")
+        if GL is not None:
+            name = GL.glGetString(GL.GL_RENDERER)
+        else:
+            import ctypes
 
-        name = GL.glGetString(GL.GL_RENDERER)
+            from OpenGL import platform
+
+            fn = platform.PLATFORM.GL.glGetString
+            fn.restype, fn.argtypes = ctypes.c_char_p, [ctypes.c_uint]
+            name = fn(GL_RENDERER)
         return name.decode() if isinstance(name, bytes) else str(name or "")
     except Exception:
         return ""
@@ -319,7 +437,8 @@ def _load(path: str, width: int, height: int):
     model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
     model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
     model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-    rend = mujoco.Renderer(model, height, width, max_geom=20000)
+    # room for the model's geoms and what the pictures add (arrows, rings of 26 capsules, spheres, the backdrop)
+    rend = mujoco.Renderer(model, height, width, max_geom=4000 + 4 * int(model.ngeom))
     return model, rend, arm
 
 
@@ -627,19 +746,10 @@ def _add_ring(scn, c, axis, r, width, rgba, *, view_n, right, up):
 
 def _compose(job, img, width, height, *, pix, arrows, rings, coms, weights, fscale, half_w, gdir, n):
     """Labels, gravity direction, scale bar and legend over the rendered image; writes the PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
 
     dpi = 100
-    fig = plt.figure(figsize=(width / dpi, height / dpi), dpi=dpi)
-    ax = fig.add_axes((0, 0, 1, 1))
-    ax.imshow(img, interpolation="nearest")
-    ax.set_xlim(0, width)
-    ax.set_ylim(height, 0)
-    ax.axis("off")
+    fig, ax = _overlay_axes(width, height, dpi)
     fs = 7
     box = dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.75)
     for a, b, rgba, label in arrows:
@@ -700,9 +810,44 @@ def _compose(job, img, width, height, *, pix, arrows, rings, coms, weights, fsca
                 va="bottom")
     out = Path(job["out"])
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=dpi)
-    plt.close(fig)
-    _shrink_png(out)
+    fig.canvas.draw()
+    over = np.asarray(fig.canvas.buffer_rgba())  # the overlays on a transparent canvas (straight alpha)
+    alpha = over[:, :, 3:4].astype(np.float32) / 255.0
+    rgb = np.asarray(img[:, :, :3], np.float32) * (1.0 - alpha) + over[:, :, :3] * alpha  # drawn over the picture
+    rgb = np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
+    try:
+        from PIL import Image
+
+        im = Image.fromarray(rgb).quantize(colors=PICTURE_COLOURS, method=Image.Quantize.MEDIANCUT,
+                                           dither=Image.Dither.NONE)  # flat colours: a few tens of kB
+        im.save(out, format="PNG", optimize=True)
+    except ImportError:  # no Pillow: matplotlib writes the full-colour PNG
+        import matplotlib.image
+
+        matplotlib.image.imsave(out, rgb)
+
+
+_OVERLAYS: dict = {}
+
+
+def _overlay_axes(width: int, height: int, dpi: int):
+    """ONE transparent figure and axes (pixel coordinates, y down) for the overlays of every picture of this size:
+    made once (an axes costs more to make than the overlays to draw), emptied for each picture."""
+    hit = _OVERLAYS.get((width, height))
+    if hit is None:
+        from eqcheck.report.plots import new_figure
+
+        fig = new_figure(width, height, dpi=dpi, layout=None)
+        fig.patch.set_alpha(0.0)
+        ax = fig.add_axes((0, 0, 1, 1))
+        ax.set_xlim(0, width)
+        ax.set_ylim(height, 0)
+        ax.axis("off")
+        hit = _OVERLAYS[(width, height)] = (fig, ax)
+    fig, ax = hit
+    for artist in (*ax.texts, *ax.lines, *ax.patches, *ax.collections, *ax.images):
+        artist.remove()
+    return fig, ax
 
 
 def _round_length(x: float) -> float:
@@ -717,20 +862,12 @@ def _round_length(x: float) -> float:
     return 10 ** e
 
 
-def _shrink_png(path: Path, colors: int = 96) -> None:
-    """Quantise to a palette (the pictures are flat colours): a few tens of kB each."""
-    try:
-        from PIL import Image
-
-        im = Image.open(path).convert("RGB")
-        im.quantize(colors=colors, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(
-            path, optimize=True)
-    except Exception:
-        pass
+PICTURE_COLOURS = 96
 
 
 if __name__ == "__main__":
     if len(sys.argv) != 2:
-        print("usage: python -m eqcheck.report.render JOBFILE.json (internal: used by eqcheck.report.document)", file=sys.stderr)
+        print("usage: python -m eqcheck.report.render JOBFILE.json|- (internal: used by eqcheck.report.write; '-': "
+              "the job file's path comes on stdin)", file=sys.stderr)
         raise SystemExit(2)
     raise SystemExit(_child_main(sys.argv[1]))

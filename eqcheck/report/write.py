@@ -28,7 +28,7 @@ from eqcheck.models.errors import InputError
 from .format import display_path, fq, is_prismatic, load_names
 from .markdown import IMG_DIR, PICTURE_NOTE, Entry, Figures, build_markdown, case_ids
 from .notes import load_notes, notes_path_for
-from .plots import drift_plot
+from .plots import DriftPlots
 
 
 # ======================================================================================
@@ -81,7 +81,7 @@ class ReportOutput:
 
 def write_report(entries: list[Entry], out_dir, *, name: str = "report.md", render: bool = True, plots: bool = True,
                  backends=None, width: int = 480, height: int = 360, command: str = "", json_path=None,
-                 title: str | None = None, versions: str = "", progress=None) -> ReportOutput:
+                 title: str | None = None, versions: str = "", progress=None, early=None) -> ReportOutput:
     """Write the Markdown report and its images into ``out_dir`` (images in ``out_dir/img``).
 
     ``render``: pictures of the poses through MuJoCo's offscreen renderer (`eqcheck.report.render`); when no
@@ -90,6 +90,7 @@ def write_report(entries: list[Entry], out_dir, *, name: str = "report.md", rend
     The files appear only when all are written (the Markdown after its images); on any failure
     ``out_dir`` keeps what it had, and an OS error is an `eqcheck.models.errors.OutputError`.
     ``progress(what)``, when given, is called after each drift plot and once after the pictures.
+    ``early``: a renderer child started before the check (`eqcheck.report.render.prestart_render`) to use.
     """
     def done(what: str) -> None:
         if progress is not None:
@@ -111,7 +112,7 @@ def write_report(entries: list[Entry], out_dir, *, name: str = "report.md", rend
         # the pictures render in a child process while the drift plots are drawn here: both cores draw. One child,
         # not two: a renderer child costs ~2 CPU-s before its first picture (MuJoCo, matplotlib, the GL context;
         # measured), more than a second one saves on 14 pictures, and on a shared machine CPU time is wall time
-        finish = rmod.start_render(jobs, width=width, height=height, workers=1,
+        finish = rmod.start_render(jobs, width=width, height=height, workers=1, early=early,
                                    backends=(rmod.BACKENDS if backends is None else tuple(backends)) if render else ())
         try:
             if plots:
@@ -121,8 +122,9 @@ def write_report(entries: list[Entry], out_dir, *, name: str = "report.md", rend
                         if r.analytic is not None:
                             keys.append(ids[r.case.name].key)
                             todo.append((r, stage / IMG_DIR / f"{keys[-1]}-drift.png"))
+                plotter = DriftPlots(width, height)  # one figure for all: its axes and ticks are made once
                 for key, (r, out) in zip(keys, todo):
-                    p = drift_plot(r, out, width=width, height=height)
+                    p = plotter.save(r, out)
                     figures.drift[key] = f"{IMG_DIR}/{p.name}"
                     staged.append(p)
                     done(f"drift plot {r.case.name}")
