@@ -15,6 +15,7 @@ import dataclasses
 import os
 import threading
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import mujoco
@@ -595,14 +596,17 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
             Q, V, T, messages = fut.result()
             m0 = items[jobs[ks[0]][0]].model
             names = [mujoco.mj_id2name(m0, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"#{a}" for a in range(m0.nu)]
+            row = {k: n for n, k in enumerate(ks)}
+            diagnose = partial(_own_cause, items, jobs, ctrls, Q, V, row)
             if use_rollout:
                 stops, rest = mujoco_warnings.find_stops({k: T[n][:, None] for n, k in enumerate(ks)},
-                                                         {k: ctrls[k] for k in ks}, h, messages, actuator_names=names)
+                                                         {k: ctrls[k] for k in ks}, h, messages, actuator_names=names,
+                                                         diagnose=diagnose)
                 _note_stops(ks, jobs, h, stops, rest, breaks, warned)
             else:
                 for n, k in enumerate(ks):
                     stops, rest = mujoco_warnings.find_stops({k: T[n][:, None]}, {k: ctrls[k]}, h, messages[n],
-                                                             own=True, actuator_names=names)
+                                                             own=True, actuator_names=names, diagnose=diagnose)
                     _note_stops([k], jobs, h, stops, rest, breaks, warned)
             for n, k in enumerate(ks):
                 if k in breaks:  # what follows MuJoCo's stop is not this case's motion: never let it pass
@@ -669,6 +673,16 @@ class _Future:
         if self._error is not None:
             raise self._error
         return self._value
+
+
+def _own_cause(items, jobs, ctrls, Q, V, row, k, step) -> str | None:
+    """What MuJoCo found bad when it stopped run ``k`` at ``step``: `mujoco_warnings.unstable_value` of the state the
+    step started from (row ``step`` of its q and qdot, arm order; ``row``: run -> its row in Q and V)."""
+    it = items[jobs[k][0]]
+    names = it.cm.names
+    qvel = np.zeros(it.model.nv)
+    qvel[names.dof_adr] = V[row[k], step]
+    return mujoco_warnings.unstable_value(it.model, names.qpos(Q[row[k], step]), qvel, ctrls[k], it.xfrc)
 
 
 def _note_stops(ks, jobs, timestep, stops, rest, breaks, warned) -> None:

@@ -7,7 +7,10 @@ step) and goes on. `captured` installs a handler that collects the texts instead
 (the handler is global to the process and is called from `mujoco.rollout`'s threads
 too), and restores the previous one. The texts name neither the run nor the model,
 so the run is found from its own state: `integration_break` is the first step whose
-time (``mjSTATE_TIME``, in every recorded state) is not ``(k + 1) * timestep``.
+time (``mjSTATE_TIME``, in every recorded state) is not ``(k + 1) * timestep``, and
+its cause is what MuJoCo's checks find in the state that step started from
+(`unstable_value`), not the warnings printed near that time (several runs can stop
+together, and MuJoCo prints a warning once per MjData until it is reset).
 A run that MuJoCo reset must never pass: its states from there on are not a
 simulation of the case.
 """
@@ -21,8 +24,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-__all__ = ["Stop", "captured", "find_stops", "integration_break", "refused_control", "warning_text", "warning_time",
-           "match_warnings"]
+__all__ = ["Stop", "captured", "find_stops", "integration_break", "refused_control", "unstable_value", "warning_text",
+           "warning_time", "match_warnings"]
 
 _TIME = re.compile(r"\s*(?:The simulation is unstable\.\s*)?Time\s*=\s*([-+]?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)\.?\s*$")
 
@@ -102,15 +105,44 @@ def refused_control(ctrl, actuator_names=None) -> str | None:
             "which MuJoCo refuses")
 
 
+def unstable_value(model: mujoco.MjModel, qpos, qvel, ctrl, xfrc) -> str | None:
+    """What MuJoCo's step finds bad in this state, in its own warning's words, or None.
+
+    ``mj_step`` checks qpos, then qvel, before it computes, and qacc after ``mj_forward``
+    (``mj_checkPos``, ``mj_checkVel``, ``mj_checkAcc``): a NaN or a magnitude beyond
+    ``mujoco.mjMAXVAL``, at the first such address. ``qpos`` (model.nq,), ``qvel``
+    (model.nv,), ``ctrl`` (nu,), ``xfrc`` (nbody x 6). Given the last state a run reached
+    before MuJoCo stopped it, this names that run's own cause: the warnings MuJoCo printed
+    name no run, several runs of a batch can stop at the same time, and a warning already
+    printed for an MjData is not printed again until it is reset.
+    """
+    def first_bad(x):
+        bad = np.flatnonzero(~(np.abs(np.asarray(x, float)) <= mujoco.mjMAXVAL))
+        return int(bad[0]) if bad.size else None
+
+    for what, x in (("QPOS", qpos), ("QVEL", qvel)):
+        i = first_bad(x)
+        if i is not None:
+            return f"Nan, Inf or huge value in {what} at DOF {i}"
+    data = mujoco.MjData(model)
+    data.qpos[:], data.qvel[:], data.ctrl[:], data.xfrc_applied[:] = qpos, qvel, ctrl, xfrc
+    with captured():
+        mujoco.mj_forward(model, data)
+    i = first_bad(data.qacc)
+    return None if i is None else f"Nan, Inf or huge value in QACC at DOF {i}"
+
+
 def find_stops(states: dict, ctrls: dict, timestep: float, messages, *, own: bool = False,
-               actuator_names=None) -> tuple[dict, list[str]]:
+               actuator_names=None, diagnose=None) -> tuple[dict, list[str]]:
     """The runs of one simulated batch that MuJoCo did not simulate as asked, and the warnings left over.
 
     ``states``: {run key: (nstep x nstate) with the time first}; ``ctrls``: {run key: (nu,)};
     ``messages``: what `captured` collected while the batch ran; ``own``: the messages are
-    this single run's (a plain `mj_step` loop), so all of them are its. Returns
-    ({run key: `Stop`}, distinct warning texts that no stop explains, to be noted on every
-    case of the batch).
+    this single run's (a plain `mj_step` loop), so all of them are its; ``diagnose(key,
+    step)``: the run's own cause at the step where it stopped (`unstable_value` of its state
+    there) or None, preferred to the warnings printed near that time. Returns ({run key:
+    `Stop`}, distinct warning texts that no stop explains, to be noted on every case of the
+    batch).
     """
     stops, explained = {}, set()
     texts = list(dict.fromkeys(warning_text(m) for m in messages))
@@ -119,9 +151,14 @@ def find_stops(states: dict, ctrls: dict, timestep: float, messages, *, own: boo
         b = 0 if refused is not None else integration_break(st, timestep)
         if b is None:
             continue
-        said = texts if own else match_warnings(messages, b * timestep, timestep)
-        explained.update(said)
-        if not said and refused is None and texts:  # MuJoCo warns once per MjData, and rollout reuses them
-            said = [f"no warning of its own; the batch's: {', '.join(texts)}"]
+        mine = diagnose(k, b) if diagnose is not None and refused is None else None
+        if mine is not None:
+            said = [mine if mine in texts else f"{mine} (found in the run's state; MuJoCo did not print it again)"]
+            explained.add(mine)
+        else:
+            said = texts if own else match_warnings(messages, b * timestep, timestep)
+            explained.update(said)
+            if not said and refused is None and texts:  # MuJoCo warns once per MjData, and rollout reuses them
+                said = [f"no warning of its own; the batch's: {', '.join(texts)}"]
         stops[k] = Stop(b, "; ".join(filter(None, [*said, refused])) or "no warning text")
     return stops, [t for t in texts if t not in explained]

@@ -119,3 +119,66 @@ def test_cli_run_writes_nothing_into_the_working_directory(tmp_path):
     assert res.returncode == 0, res.stderr
     assert res.stderr == "", "no raw MuJoCo warnings (nor numpy RuntimeWarnings) on stderr"
     assert sorted(x.name for x in tmp_path.iterdir()) == ["s.toml"]
+
+
+def _pendulum_model():
+    from eqcheck.models.mjcf import build_model, load_arm
+
+    return build_model(load_arm(PENDULUM))
+
+
+def test_unstable_value_names_what_mujoco_checks():
+    """MuJoCo's own checks, in its order and words: qpos, qvel, then qacc after mj_forward; negative control: a calm
+    state is fine (and so is a value just below mjMAXVAL)."""
+    m = _pendulum_model()
+    calm = (np.zeros(m.nq), np.zeros(m.nv), np.zeros(m.nu), np.zeros((m.nbody, 6)))
+    assert mujoco_warnings.unstable_value(m, *calm) is None
+    big = np.full(m.nq, 0.9 * mujoco.mjMAXVAL)
+    assert mujoco_warnings.unstable_value(m, big, *calm[1:]) is None
+    assert mujoco_warnings.unstable_value(m, np.full(m.nq, 2e10), *calm[1:]) == "Nan, Inf or huge value in QPOS at DOF 0"
+    assert mujoco_warnings.unstable_value(m, calm[0], np.full(m.nv, np.nan), *calm[2:]) == \
+        "Nan, Inf or huge value in QVEL at DOF 0"
+    xfrc = np.zeros((m.nbody, 6))
+    xfrc[1:, 3:] = 1e15  # a couple no inertia of this pendulum turns into an acceleration below 1e10
+    assert mujoco_warnings.unstable_value(m, *calm[:3], xfrc) == "Nan, Inf or huge value in QACC at DOF 0"
+
+
+def test_each_stop_gets_its_own_cause_not_its_batch_neighbours():
+    """Two runs MuJoCo stopped at the same step for different reasons: matched by time, each got both warnings
+    (negative control, without ``diagnose``); from each run's own state, each gets its own."""
+    h = 0.001
+    t = np.arange(1, 11) * h
+    reset = t.copy()
+    reset[5:] = np.arange(1, 6) * h  # both reset after step 4
+    states = {"a": reset[:, None], "b": reset[:, None]}
+    ctrls = {"a": np.zeros(1), "b": np.zeros(1)}
+    said = ["Nan, Inf or huge value in QPOS at DOF 0. The simulation is unstable. Time = 0.0050.",
+            "Nan, Inf or huge value in QVEL at DOF 0. The simulation is unstable. Time = 0.0050."]
+    by_time, _ = mujoco_warnings.find_stops(states, ctrls, h, said)
+    assert all("QPOS" in s.what and "QVEL" in s.what for s in by_time.values())
+    own = {"a": "Nan, Inf or huge value in QPOS at DOF 0", "b": "Nan, Inf or huge value in QVEL at DOF 0"}
+    stops, rest = mujoco_warnings.find_stops(states, ctrls, h, said, diagnose=lambda k, step: own[k])
+    assert {k: s.what for k, s in stops.items()} == own and rest == []
+    # a cause MuJoCo did not print (it warns once per MjData until a reset) is said to come from the state
+    stops, _ = mujoco_warnings.find_stops({"a": reset[:, None]}, {"a": np.zeros(1)}, h, [],
+                                          diagnose=lambda k, step: "Nan, Inf or huge value in QACC at DOF 0")
+    assert stops["a"].what.startswith("Nan, Inf or huge value in QACC at DOF 0 (found in the run's state")
+
+
+def test_the_runs_own_state_gives_what_mujoco_printed(tmp_path, monkeypatch):
+    """Six pendulums flung into divergence in one batch (one worker): each stop's cause, found in its own state,
+    is one MuJoCo printed, and the QPOS and QVEL stops are told apart."""
+    monkeypatch.chdir(tmp_path)
+    cases = "".join(f'[[case]]\nname = "f{i}"\nq = [{q}]\ntau_claimed = [{t}]\n'
+                    for i, (q, t) in enumerate([(30, 1e9), (60, 3e9), (45, 2e9), (20, 1.5e9), (50, 2.5e9)]))
+    results = check_scenario(_scenario(tmp_path, cases, duration=3.0), nthread=1)
+    kinds = set()
+    for r in results:
+        (note,) = [n for n in r.notes if n.startswith("MuJoCo")]
+        assert "found in the run's state" not in note and "the batch's" not in note, note
+        kinds.add("QPOS" if "QPOS at DOF 0" in note else "QVEL" if "QVEL at DOF 0" in note else note)
+    assert kinds == {"QPOS", "QVEL"}
+    # and it is the run's state that decides: a cause the state would show instead is what the note says
+    monkeypatch.setattr(mujoco_warnings, "unstable_value", lambda *a: "Nan, Inf or huge value in QACC at DOF 7")
+    (r,) = check_scenario(_scenario(tmp_path, '[[case]]\nname = "f"\nq = [30]\ntau_claimed = [1e9]\n', duration=3.0))
+    assert any("QACC at DOF 7 (found in the run's state" in n for n in r.notes), r.notes
