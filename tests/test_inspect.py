@@ -9,8 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from eqcheck.analysis.drift_analysis import residual_torque, stability
 
-from eqcheck.analysis.drift_log import load_log, residual_torque, stability
+from eqcheck.analysis.drift_log import load_log
 from eqcheck.models.scenario import load_scenario
 from eqcheck.cli.main import main
 
@@ -279,7 +280,8 @@ def test_reading_needs_neither_mujoco_nor_sim(log_path, tmp_path):
 
     code = f"""
 import sys
-from eqcheck.analysis.drift_log import load_log, summarize, residual_torque
+from eqcheck.analysis.drift_analysis import summarize, residual_torque
+from eqcheck.analysis.drift_log import load_log
 from eqcheck.report.plots import plot_drift
 log = load_log({str(log_path)!r})
 summarize(log)

@@ -15,15 +15,10 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
+from eqcheck.analysis.drift_analysis import discrete_response_at, residual_torque, roundoff_drift, summarize
 
-from eqcheck.analysis.drift_log import (
-    discrete_response,
-    discrete_response_at,
-    load_log,
-    residual_torque,
-    roundoff_drift,
-    summarize,
-)
+from eqcheck.analysis.drift_log import load_log
+from eqcheck.analysis.linear import discrete_response
 from eqcheck.analysis.log_meta import Violation, check_case_meta
 from eqcheck.cli.main import main
 from eqcheck.models.errors import InputError

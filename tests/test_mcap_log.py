@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from eqcheck.analysis import drift_log as L
-from eqcheck.analysis.drift_log import load_log, stability
+from eqcheck.analysis.drift_analysis import stability
+from eqcheck.analysis.drift_log import load_log
 from eqcheck.models.errors import InputError
 from eqcheck.models.scenario import load_scenario
 

@@ -132,3 +132,21 @@ def test_shipped_scenarios_are_found_through_the_package():
             "assert 'seed_report.toml' in names, names\n")
     out = _run("-c", code)
     assert out.returncode == 0, out.stderr
+
+
+def test_drift_log_keeps_its_public_names_after_the_split():
+    """analysis/drift_log.py was split by concern (reading, and the analyses in analysis/drift_analysis.py): every
+    name either defines is importable from analysis.drift_log as before, the very same object; reading a log loads
+    neither the analyses nor the linear model."""
+    from eqcheck.analysis import drift_analysis, drift_log, linear
+
+    for name in drift_analysis.__all__:
+        assert name in drift_log.__all__ and getattr(drift_log, name) is getattr(drift_analysis, name), name
+    assert drift_log.discrete_response is linear.discrete_response
+    assert all(hasattr(drift_log, n) for n in drift_log.__all__)
+    with pytest.raises(AttributeError):
+        drift_log.no_such_name  # noqa: B018
+    code = ("import sys; import eqcheck.analysis.drift_log as L; L.load_log; "
+            "print(sorted(m for m in sys.modules if m.startswith('eqcheck.analysis')))")
+    out = subprocess.run([sys.executable, "-P", "-c", code], capture_output=True, text=True, check=True).stdout
+    assert "drift_analysis" not in out and "eqcheck.analysis.linear" not in out, out

@@ -156,7 +156,8 @@ def test_a_claim_that_holds_reads_holds_in_both(tmp_path):
 def test_every_output_takes_its_finding_words_from_one_module(user, tmp_path, monkeypatch):
     """Replace the words by markers: run, report, inspect and plot all show the markers,
     so none of them words a verdict or a claim on its own."""
-    from eqcheck.analysis.drift_log import load_log, summarize
+    from eqcheck.analysis.drift_analysis import summarize
+    from eqcheck.analysis.drift_log import load_log
     from eqcheck.cli.logs import format_inspect
     from eqcheck.report.plots import drift_figure
     from eqcheck.sim.mcap_log import write_log

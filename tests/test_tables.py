@@ -161,7 +161,8 @@ def test_what_was_switched_off_is_in_the_text(tmp_path, capsys):
 
 
 def test_inspect_gives_si_units_on_every_figure(arms, capsys):
-    from eqcheck.analysis.drift_log import load_log, summarize
+    from eqcheck.analysis.drift_analysis import summarize
+    from eqcheck.analysis.drift_log import load_log
     from eqcheck.cli.logs import format_inspect
     from eqcheck.sim.mcap_log import write_log
 

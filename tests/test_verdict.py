@@ -359,7 +359,8 @@ def test_8_relative_figures_use_the_torque_scale(tmp_path):
 
 # -- the same figures from a log ---------------------------------------------------------------------------------------
 def test_inspect_shows_and_revalidates_the_verdict_figures_from_a_log(tmp_path):
-    from eqcheck.analysis.drift_log import load_log, recompute_verdict_figures, residual_from_log, summarize_case
+    from eqcheck.analysis.drift_analysis import recompute_verdict_figures, residual_from_log, summarize_case
+    from eqcheck.analysis.drift_log import load_log
     from eqcheck.cli.logs import format_inspect
     from eqcheck.sim.mcap_log import write_log
 
@@ -398,7 +399,7 @@ def test_inspect_shows_and_revalidates_the_verdict_figures_from_a_log(tmp_path):
                                                                residual=[x + 1e-6 for x in v.residual]))
         an = dataclasses.replace(case.runs["analytic"], meta=runs["analytic"])
         assert residual_from_log(dataclasses.replace(case, runs=dict(case.runs, analytic=an)))["agrees"] is False
-    from eqcheck.analysis.drift_log import summarize
+    from eqcheck.analysis.drift_analysis import summarize
 
     text = format_inspect(log, summarize(log))
     assert "case coarse: UNDECIDED" in text and "to decide" in text and "worst direction" in text

@@ -148,7 +148,8 @@ def format_inspect(log, summary: dict) -> str:
 
 
 def cmd_inspect(args) -> int:
-    from eqcheck.analysis.drift_log import summarize, summarize_case, jsonable
+    from eqcheck.analysis.drift_analysis import summarize, summarize_case
+    from eqcheck.analysis.drift_log import jsonable
 
     log = _load(args)
     cases = _select(log, args.case)

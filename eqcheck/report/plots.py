@@ -15,8 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from eqcheck.analysis.drift_analysis import stability
 
-from eqcheck.analysis.drift_log import Log, stability
+from eqcheck.analysis.drift_log import Log
 from eqcheck.models.arm import PRISMATIC
 
 from . import words
