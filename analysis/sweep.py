@@ -59,6 +59,7 @@ __all__ = [
 ]
 
 SAMPLE_BLOCK = 1 << 16  # random samples are drawn in blocks of this many: independent of the chunking
+FEW_POSES = 64  # poses of one block drawn by jumping the generator to them
 DEFAULT_CHUNK = 2 * SAMPLE_BLOCK  # poses per chunk (one Dask task): whole sample blocks, each drawn once
 MAX_POSES = 50_000_000  # poses x payloads: above this a sweep is refused (memory of the map)
 MAX_SWEEP_BYTES = 16 * 2**30  # memory of the map and what is derived from it: refused above this (24 GiB machine)
@@ -263,11 +264,16 @@ def poses_joint_major(spec: SweepSpec, start: int, stop: int, out: np.ndarray | 
     for b in range(b0, b1 + 1):
         rng = np.random.default_rng([spec.seed, b])
         n_b = min(SAMPLE_BLOCK, spec.npose - b * SAMPLE_BLOCK)
-        u = rng.random((n_b, nq))
         s0 = max(start, b * SAMPLE_BLOCK)
         s1 = min(stop, b * SAMPLE_BLOCK + n_b)
+        r0 = s0 - b * SAMPLE_BLOCK
+        if s1 - s0 <= FEW_POSES:  # a few poses (a worst case, again): jump to them instead of drawing the block
+            rng.bit_generator.advance(r0 * nq)  # one 64-bit draw per value (tests/test_kernel.py)
+            u = rng.random((s1 - s0, nq))
+        else:
+            u = rng.random((n_b, nq))[r0:r0 + s1 - s0]
         dst = out[:, s0 - start:s1 - start]
-        np.multiply(u[s0 - b * SAMPLE_BLOCK:s1 - b * SAMPLE_BLOCK].T, width, out=dst)  # lo + (hi - lo) u
+        np.multiply(u.T, width, out=dst)  # lo + (hi - lo) u
         np.add(dst, lo, out=dst)
     return out
 

@@ -134,3 +134,15 @@ def test_a_map_child_that_fails_leaves_the_error_to_the_parent(tmp_path):
     idle = MapChild.start()
     idle.cancel()  # nothing to draw: the child exits
     assert idle.proc is None and idle.finish() is None
+
+
+def test_a_few_poses_are_drawn_by_jumping_to_them():
+    """A worst case's pose is drawn again by advancing the block's generator: the same values as drawing the
+    whole block (numpy's PCG64 makes one 64-bit draw per float64)."""
+    arm = load_arm(REPO / "models" / "seed_arm_rr.toml")
+    spec = make_spec(arm, samples=200_000, seed=11)
+    block = poses_joint_major(spec, 65_536, 131_072)
+    for p in (65_536, 65_537, 100_000, 131_071):
+        assert np.array_equal(poses_joint_major(spec, p, p + 1)[:, 0], block[:, p - 65_536])
+    assert np.array_equal(poses_joint_major(spec, 131_000, 131_100), poses(spec, 131_000, 131_100).T)
+    assert np.array_equal(poses(spec, 199_990, 200_000), poses_joint_major(spec, 131_072, 200_000)[:, -10:].T)

@@ -13,15 +13,17 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from eqcheck.analysis.drift_analysis import stability
 
-from eqcheck.analysis.drift_log import Log
 from eqcheck.models.arm import PRISMATIC
 
 from . import words
 from .format import DRIFT_FLOOR_SHARE, fg
+
+if TYPE_CHECKING:
+    from eqcheck.analysis.drift_log import Log
 
 DEFAULT_WIDTH = 1100  # px
 PANEL_HEIGHT = 340  # px per case
@@ -54,7 +56,7 @@ LEGEND_GAP = 5.0  # px between the x axis' labels and a legend placed below them
 
 
 def fit_axes(ax, cell=None, *, pad: float = 4.0, legend_below: bool = False, passes: int = 3,
-             companions=()) -> bool:
+             companions=(), stable: bool = False) -> bool:
     """Place ``ax`` so that everything drawn around it (tick labels, axis labels, title, legend) lies inside
     ``cell`` (x0, y0, x1, y1 in figure pixels, default the whole figure), ``pad`` pixels in: what constrained
     layout guarantees for one axes, measured from the artists themselves (their extents in this renderer), the
@@ -64,8 +66,10 @@ def fit_axes(ax, cell=None, *, pad: float = 4.0, legend_below: bool = False, pas
     `LEGEND_GAP` px lower, centred under the axes: never on the data. Measures again after a move until nothing
     moves (ticks can change with the axes' size), at most ``passes`` times. ``companions``: (axes, gap, width)
     placed at the right of ``ax``, as high as it, ``gap`` px away and ``width`` px wide (a colour bar), their
-    decorations inside the cell too. Returns False when the decorations cannot fit (the axes would all but
-    vanish): the caller lays it out another way."""
+    decorations inside the cell too. ``stable``: the caller's ticks do not depend on the axes' size (fixed
+    locators), so the decorations measured once are those of the placed axes: placed without measuring again.
+    Returns False when the decorations cannot fit (the axes would all but vanish): the caller lays it out
+    another way."""
     from matplotlib.transforms import offset_copy
 
     fig = ax.figure
@@ -101,6 +105,10 @@ def fit_axes(ax, cell=None, *, pad: float = 4.0, legend_below: bool = False, pas
         if k == passes:
             return False
         ax.set_position([left / W, bottom / H, (right - left) / W, (top - bottom) / H])
+        if stable:
+            for cax, gap, wide in companions:
+                cax.set_position([(right + gap) / W, bottom / H, wide / W, (top - bottom) / H])
+            return True
     return False
 
 
@@ -383,6 +391,8 @@ def log_panel(case) -> Panel:
     t_end = case.duration
     if case.analytic is not None and case.analytic.time.size:
         t_end = float(case.analytic.time[-1])
+    from eqcheck.analysis.drift_analysis import stability
+
     st = stability(case.M, case.K_simulated) if case.nq else None
     title = f"case {case.name}: {words.verdict(case.passed)}"
     if st is not None:
@@ -562,7 +572,9 @@ def map_figure(result, *, angle_unit: str = "deg", length_unit: str = "m", title
         if not lean:
             return fig.colorbar(mesh, ax=ax, label=label)
         bars[ax] = fig.add_axes((0.0, 0.0, 0.01, 0.01))
-        return fig.colorbar(mesh, cax=bars[ax], label=label)
+        bar = fig.colorbar(mesh, cax=bars[ax], label=label)
+        bar.locator = MaxNLocator(nbins=TICK_BINS, steps=[1, 2, 2.5, 5, 10])  # as the panels': size-free ticks
+        return bar
 
     worst = d.worst
     for j in range(nq):
@@ -648,7 +660,7 @@ def map_figure(result, *, angle_unit: str = "deg", length_unit: str = "m", title
             row, col = divmod(j, ncol)
             cell = (col * cw, top - (row + 1) * ch, (col + 1) * cw, top - row * ch)
             bar = [(bars[ax], 12.0, 16.0)] if ax in bars else []
-            if not fit_axes(ax, cell, legend_below=ax in below, companions=bar):
+            if not fit_axes(ax, cell, legend_below=ax in below, companions=bar, stable=True):
                 return map_figure(d, angle_unit=angle_unit, length_unit=length_unit, title=title,
                                   layout="constrained")
     return fig
