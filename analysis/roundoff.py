@@ -130,17 +130,26 @@ def torque_magnitudes(arm: ArmModel, Q: np.ndarray, loads: LoadBatch, *, gravity
     return TorqueMagnitudes(scale, absolute)
 
 
-def relative_difference(a, b, scale) -> float:
-    """max_j |a_j - b_j| / scale_j: how far two torque vectors differ, relative to the torque scale.
+def relative_difference(a, b, scale, *, floor=None, agreement: float = 1e-9) -> float:
+    """max_j |a_j - b_j| / s_j: how far two torque vectors differ, relative to the torque scale.
 
-    a, b, scale: (nq,). A joint whose scale is zero (nothing acts on it) is taken
-    relative to the largest scale of the case (or 1e-300 when every one is zero:
-    then any difference is enormous, and an exact zero is zero).
+    a, b, scale: (nq,) (N m | N per joint). ``s_j`` is ``scale_j``, raised, when ``floor`` (nq,)
+    (N m | N: the round-off error either vector may carry, `torque_magnitudes`' absolute sizes) is
+    given, to ``floor_j / agreement``: a difference within the round-off floor then reads at most
+    ``agreement``, so that "relative difference <= agreement" means "agree to round-off" on every
+    joint, also on a joint whose terms nearly cancel or that nothing acts on (a vertical wrist axis
+    whose torque is 1e-16 N m of round-off against a scale of zero). A joint whose ``s_j`` is still
+    zero is taken relative to the largest of the case (or 1e-300 when every one is zero: then any
+    difference is enormous, and an exact zero is zero).
     """
     a = np.asarray(a, float)
     b = np.asarray(b, float)
     s = np.asarray(scale, float)
     if a.size == 0:
         return 0.0
-    floor = max(float(np.max(s)) * 1e-12, 1e-300)
-    return float(np.max(np.abs(a - b) / np.maximum(s, floor)))
+    if floor is not None:
+        f = np.asarray(floor, float)
+        if f.size:
+            s = np.maximum(s, f / agreement)
+    least = max(float(np.max(s)) * 1e-12, 1e-300)
+    return float(np.max(np.abs(a - b) / np.maximum(s, least)))

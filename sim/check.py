@@ -108,7 +108,7 @@ class CaseResult:
     tau_eq: tuple[float, ...]
     tau_recursive: tuple[float, ...]
     tau_mujoco: tuple[float, ...]
-    mujoco_difference: float  # max_j |tau_eq - tau_mujoco|_j / tau_scale_j
+    mujoco_difference: float  # max_j |tau_eq - tau_mujoco|_j / max(tau_scale_j, tau_floor_j / MUJOCO_AGREEMENT)
     tau_scale: tuple[float, ...]  # per joint, the sizes of the terms summed in its torque (`analysis.roundoff`)
     M: np.ndarray  # (nq x nq) joint-space inertia at q0 (MuJoCo)
     K: np.ndarray  # (nq x nq) d tau_eq / dq at q0 (analytic, central differences), loads following their points
@@ -125,6 +125,13 @@ class CaseResult:
     switched_off: tuple[tuple[str, str], ...] = ()  # (short label, note) of what the check switched off
     tau_floor: tuple[float, ...] = ()  # per joint, the round-off torque error of tau_eq vs MuJoCo (N m | N)
     q_simulated: tuple[float, ...] = ()  # q0 as simulated (revolute joints beyond a turn reduced modulo 2 pi)
+
+    @property
+    def recursive_difference(self) -> float:
+        """How far the recursive method's torques are from tau_eq, as `mujoco_difference` (relative to the
+        torque scale, or to the round-off floor over `MUJOCO_AGREEMENT` where that is larger)."""
+        return relative_difference(self.tau_eq, self.tau_recursive, self.tau_scale, floor=self.tau_floor or None,
+                                   agreement=MUJOCO_AGREEMENT)
 
     @property
     def passed(self) -> bool:
@@ -154,7 +161,7 @@ class CaseResult:
             "tau_recursive": list(self.tau_recursive),
             "tau_mujoco": list(self.tau_mujoco),
             "mujoco_difference": self.mujoco_difference,
-            "recursive_difference": relative_difference(self.tau_eq, self.tau_recursive, self.tau_scale),
+            "recursive_difference": self.recursive_difference,
             "tau_scale": list(self.tau_scale),
             "tau_floor": list(self.tau_floor),
             "q_simulated": list(self.q_simulated or self.case.q),
@@ -791,9 +798,11 @@ def linear_size(arm: ArmModel, tolerance: float) -> float:
 
 
 def mujoco_difference(it: _Prepared) -> float:
-    """max_j |tau_eq - tau_mujoco|_j / tau_scale_j: the analytic vs MuJoCo disagreement, relative to the torque
-    scale (the sizes of the terms summed in each joint's torque, `analysis.roundoff`)."""
-    return relative_difference(it.tau_eq, it.tau_mujoco, it.tau_scale)
+    """max_j |tau_eq - tau_mujoco|_j / max(tau_scale_j, tau_floor_j / MUJOCO_AGREEMENT): the analytic vs MuJoCo
+    disagreement, relative to the torque scale (the sizes of the terms summed in each joint's torque,
+    `analysis.roundoff`), or to the round-off floor where that is larger: a figure above `MUJOCO_AGREEMENT` is a
+    difference beyond both (a joint whose torque is round-off of large, cancelling terms is not a disagreement)."""
+    return relative_difference(it.tau_eq, it.tau_mujoco, it.tau_scale, floor=it.tau_floor, agreement=MUJOCO_AGREEMENT)
 
 
 def _result(it: _Prepared, stability: Stability, analytic: Run | None, claimed: Run | None, notes) -> CaseResult:

@@ -86,21 +86,29 @@ class Verdict:
         return residual_text(self.residual, self.residual_floor)
 
 
-def residual_text(residual, floor, *, units: str = "N m") -> str:
-    """What the t = 0 residual says about the torques, in one sentence."""
+def residual_text(residual, floor, *, units="N m", joint_names=None) -> str:
+    """What the t = 0 residual says about the torques, in one sentence.
+
+    residual, floor: (nq,) generalised forces, in ``units``: one unit for all joints (a string: the SI
+    default 'N m', which the JSON's ``residual_text`` keeps) or one per joint (nq,) (a table's 'N*mm' | 'N').
+    ``joint_names`` (nq,): the joint named when the residual is above the floor (else 'joint #j').
+    """
     r = np.asarray(residual, float)
     f = np.asarray(floor, float)
     if r.size == 0:
         return "no joints"
     if not np.all(np.isfinite(r)):
         return "residual not finite"
-    big = float(np.max(np.abs(r)))
+    unit = (lambda j: units) if isinstance(units, str) else (lambda j: units[j])
+    big = int(np.argmax(np.abs(r)))
     if np.all(np.abs(r) <= f):
-        return (f"residual {big:.1e} {units} within the round-off floor {float(np.max(f)):.1e}: the torques match "
-                "MuJoCo's equilibrium to round-off")
+        jf = int(np.argmax(f))
+        return (f"residual {abs(float(r[big])):.1e} {unit(big)} within the round-off floor {float(f[jf]):.1e} "
+                f"{unit(jf)}: the torques match MuJoCo's equilibrium to round-off")
     j = int(np.argmax(np.abs(r) - f))
-    return (f"residual {big:.3g} {units} above the round-off floor {float(f[j]):.1e} (joint #{j}): the applied torques "
-            "differ from MuJoCo's equilibrium torque by about the residual")
+    name = f"joint {joint_names[j]}" if joint_names is not None else f"joint #{j}"
+    return (f"residual {abs(float(r[big])):.3g} {unit(big)} above the round-off floor {float(f[j]):.1e} {unit(j)} "
+            f"({name}): the applied torques differ from MuJoCo's equilibrium torque by about the residual")
 
 
 def horizon_method(h: Horizon, response: Response, *, duration: float, tolerance: float) -> str:

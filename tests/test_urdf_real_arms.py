@@ -102,3 +102,41 @@ def test_real_arm_agrees_with_pinocchio_holds_and_one_percent_fails(name, tmp_pa
     for r in run_prepared(prepare_cases(sims, arm, cm)):
         assert r.passed, (name, r.case.q, r.analytic.verdict.reasons)
         assert not r.claimed.passed, (name, r.case.q)
+
+
+# the textbook poses users type first: links along and across gravity, a wrist axis vertical (its torque is round-off
+# of cancelling terms, its torque scale zero), joints at zero
+TEXTBOOK = [0.0, -math.pi / 2, math.pi / 2, 0.0, 0.0, 0.0, 0.0]
+
+
+@pytest.mark.parametrize("name", list(ARMS))
+def test_round_off_on_a_joint_nothing_acts_on_is_not_a_disagreement(name, tmp_path):
+    """MuJoCo and tau_eq agree to round-off at the zero and textbook poses: no 'disagree' note, figures below
+    the agreement threshold (UR5 at (0, -90, 90, 0, 0, 0) deg gave 2.15e-06 'relative' for a 1.1e-16 N m
+    difference on wrist_3, whose scale is zero). Negative control: a difference beyond the round-off floor on
+    that same joint (and a relative one on a loaded joint) is reported."""
+    from eqcheck.sim.check import MUJOCO_AGREEMENT, mujoco_difference
+
+    path = arm_file(name, tmp_path)
+    arm = load_arm(path)
+    cm = prepare(arm, path=path)
+    lo = [j.range[0] if j.range else -math.inf for j in arm.joints]
+    hi = [j.range[1] if j.range else math.inf for j in arm.joints]
+    qs = [np.zeros(arm.nq), np.clip(TEXTBOOK[:arm.nq], lo, hi)]
+    specs = [CaseSpec(name=f"p{k}", model_path=path, q=tuple(map(float, q)), gravity=True, loads=(),
+                      tau_claimed=None, duration=0.05, timestep=0.001, tolerance=1e-6) for k, q in enumerate(qs)]
+    items = prepare_cases(specs, arm, cm)
+    for it in items:
+        assert mujoco_difference(it) <= MUJOCO_AGREEMENT, (name, it.case.q, it.tau_eq, it.tau_mujoco, it.tau_floor)
+        j = int(np.argmin(it.tau_scale))  # the joint with the least acting on it
+        e = np.arange(arm.nq) == j
+        within = dataclasses.replace(it, tau_mujoco=it.tau_eq + 0.5 * it.tau_floor * e)  # round-off: agreement
+        assert mujoco_difference(within) <= MUJOCO_AGREEMENT, (name, j)
+        beyond = 10 * max(it.tau_floor[j], MUJOCO_AGREEMENT * it.tau_scale[j])  # beyond round-off and 1e-9 rel.
+        assert mujoco_difference(dataclasses.replace(it, tau_mujoco=it.tau_eq + beyond * e)) > MUJOCO_AGREEMENT
+        k = int(np.argmax(it.tau_scale))
+        off = dataclasses.replace(it, tau_mujoco=it.tau_mujoco + 1e-6 * it.tau_scale * (np.arange(arm.nq) == k))
+        assert mujoco_difference(off) > MUJOCO_AGREEMENT, (name, k)
+    for r in run_prepared(items):
+        assert not any("disagree" in n for n in r.notes), (name, r.case.q, r.notes)
+        assert r.mujoco_difference <= MUJOCO_AGREEMENT and r.recursive_difference <= MUJOCO_AGREEMENT

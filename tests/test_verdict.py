@@ -355,6 +355,21 @@ def test_8_relative_figures_use_the_torque_scale(tmp_path):
     # negative control: a real 1e-3 N m disagreement is reported as such
     assert relative_difference([1.0, 0], [1.001, 0], [2.0, 1.0]) == pytest.approx(5e-4)
     assert r.to_json()["mujoco_difference"] < 1e-12
+    # with the round-off floor: a joint nothing acts on (scale 0) differing by round-off agrees; beyond it, not
+    assert relative_difference([1.0, 0], [1.0, 1e-16], [2.0, 0.0]) == pytest.approx(1e-16 / 2e-12)  # the old figure
+    assert relative_difference([1.0, 0], [1.0, 1e-16], [2.0, 0.0], floor=[1e-15, 1e-13], agreement=1e-9) <= 1e-12
+    assert relative_difference([1.0, 0], [1.0, 1e-12], [2.0, 0.0], floor=[1e-15, 1e-13], agreement=1e-9) > 1e-9
+    assert relative_difference([1.0, 0], [1.0 + 1e-6, 0], [2.0, 0.0], floor=[1e-15, 1e-13]) == pytest.approx(5e-7)
+
+
+def test_residual_text_names_the_joint_in_the_units_given():
+    from eqcheck.sim.verdict import residual_text
+
+    within = residual_text([1e-17, 2e-3], [1e-16, 1e-1], units=["N", "N*mm"], joint_names=["slide", "elbow"])
+    assert within.startswith("residual 2.0e-03 N*mm within the round-off floor 1.0e-01 N*mm")
+    above = residual_text([1e-3, 2e-3], [1e-16, 1e-1], units=["N", "N*mm"], joint_names=["slide", "elbow"])
+    assert "above the round-off floor 1.0e-16 N (joint slide)" in above  # negative control: the joint beyond it
+    assert "(joint #0)" in residual_text([1e-3, 0.0], [1e-16, 1.0])
 
 
 # -- the same figures from a log ---------------------------------------------------------------------------------------

@@ -33,6 +33,7 @@ import dataclasses
 import gzip
 import json
 import math
+import re
 import struct
 import sys
 from pathlib import Path
@@ -139,8 +140,17 @@ def decoded(path) -> dict:
             "channels": channels, "chunks": summary.statistics.chunk_count}
 
 
+# what changed on purpose since the fixture, as (key, the fixture's text -> today's): the residual sentence names
+# the round-off floor's unit (it was a bare number beside a residual in N m)
+REWORDED = {"residual_text": lambda t: re.sub(r"(round-off floor [0-9.e+-]+)(:| \()", r"\1 N m\2", t)}
+
+
 def same_value(a, b, where: str = "") -> None:
-    """Exact equality of decoded JSON: floats bit for bit (-0.0 is not 0.0), ints not floats."""
+    """Exact equality of decoded JSON: floats bit for bit (-0.0 is not 0.0), ints not floats; a key of
+    `REWORDED` compares today's text ``a`` with the fixture's ``b`` reworded."""
+    key = where.rsplit(".", 1)[-1]
+    if key in REWORDED and isinstance(b, str):
+        b = REWORDED[key](b)
     if isinstance(a, float) or isinstance(b, float):
         assert type(a) is type(b) and struct.pack("<d", a) == struct.pack("<d", b), f"{where}: {a!r} != {b!r}"
     elif isinstance(a, dict):

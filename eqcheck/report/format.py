@@ -142,6 +142,18 @@ def reasons_in_units(run, reasons, *, length: float, length_unit: str) -> list[s
     return [sats[x].text(length=length, length_unit=length_unit) if x in sats else x for x in reasons]
 
 
+def residual_in_units(verdict, arm, *, length: float, length_unit: str) -> str:
+    """A verdict's t = 0 residual sentence (`sim.verdict.residual_text`) in the units of the tables:
+    N*<length_unit> for a revolute joint (``length`` m per unit), N for a prismatic one, the joint named."""
+    from eqcheck.sim.verdict import residual_text
+
+    k = [1.0 if j.kind == PRISMATIC else length for j in arm.joints]
+    units = [("N" if j.kind == PRISMATIC else f"N*{length_unit}") for j in arm.joints]
+    return residual_text([x / s for x, s in zip(verdict.residual, k)],
+                         [x / s for x, s in zip(verdict.residual_floor, k)], units=units,
+                         joint_names=[j.name for j in arm.joints])
+
+
 def fdrift(x, tol: float) -> str:
     """A drift in rad|m; round-off-level values as a bound (machine independent)."""
     if x is None:

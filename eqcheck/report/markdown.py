@@ -29,6 +29,7 @@ from .format import (
     fvec,
     is_prismatic,
     reasons_in_units,
+    residual_in_units,
     slug,
 )
 from . import mdtext as md
@@ -359,7 +360,7 @@ def _case_section(e: Entry, v: CaseView, r, figures: Figures, C, M, cid: CaseId)
                 md.text(x) for x in reasons + list(vd.advice)))
             out.append(f"| {label} | {fvec(disp_tau(run.tau, pri, sc.length), d)} | "
                        f"{fdrift(vd.max_drift, v.tolerance)} | {fg(vd.horizon, 4)} s of {fg(v.duration, 4)} s | "
-                       f"{fvec(disp_tau(vd.residual, pri, sc.length), 2)} ({vd.residual_text}) | {verdict} |")
+                       f"{fvec(disp_tau(vd.residual, pri, sc.length), 2)} ({md.text(residual_in_units(vd, r.arm, length=sc.length, length_unit=sc.length_unit))}) | {verdict} |")
         out.append("")
         res = ", ".join(f"{fg(x, 2)} {u}" for x, u in zip(v.resolution, v.tau_units))
         worst = r.analytic.verdict.resolution_worst / (1.0 if all(pri) else sc.length)

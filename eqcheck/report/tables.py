@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from eqcheck.analysis.roundoff import relative_difference
 from eqcheck.analysis.singularity import analyse
 from eqcheck.models.arm import PRISMATIC, REVOLUTE
 from eqcheck.models.scenario import Scenario
 
 from . import words
-from .format import fg, fquantity, joint_units, reasons_in_units
+from .format import fg, fquantity, joint_units, reasons_in_units, residual_in_units
 
 __all__ = ["case_table", "torque_table", "singularity_flags", "display_q", "display_tau", "q_units", "tau_units"]
 
@@ -135,7 +134,7 @@ def notes_lines(r) -> tuple[str | None, list[str]]:
 
 def _rel(r) -> float:
     """How far the recursive method is from tau_eq, relative to the torque scale (`analysis.roundoff`)."""
-    return relative_difference(r.tau_eq, r.tau_recursive, r.tau_scale)
+    return r.recursive_difference
 
 
 def _display_norm(sc: Scenario, arm, value: float) -> tuple[float, str]:
@@ -178,13 +177,13 @@ def case_table(sc: Scenario, results) -> str:
         lines += _case_head(sc, r, arm)
         lines.append(f"  tau_eq       {fquantity(display_tau(sc, arm, r.tau_eq), tu)}"
                      f"   (recursive agrees to {fg(_rel(r), 2)} rel., MuJoCo inverse dynamics to "
-                     f"{fg(r.mujoco_difference, 2)} rel., relative to the torque scale)")
+                     f"{fg(r.mujoco_difference, 2)} rel., relative to the torque scale or round-off floor)")
         worst, wu = _display_norm(sc, arm, v.resolution_worst)
         lines.append(f"  drift        max {drift_text(sc, arm, r.analytic)} (tolerance "
                      f"{tolerance_text(sc, arm, r.case.tolerance)}) over {fg(v.horizon, 4)} s; resolution "
                      f"{fquantity(display_tau(sc, arm, v.resolution), tu, 2)}, worst direction {fg(worst, 2)} {wu}")
         lines.append(f"  residual     {fquantity(display_tau(sc, arm, v.residual), tu, 2)} at t = 0: "
-                     f"{v.residual_text}")
+                     f"{residual_in_units(v, arm, length=sc.length, length_unit=sc.length_unit)}")
         if v.horizon < r.case.duration - 1e-12:
             lines.append(f"               {v.method}")
         for reason in v.reasons:
@@ -228,7 +227,7 @@ def torque_table(sc: Scenario, results) -> str:
         lines.append(f"  tau_eq (recursive)  {fquantity(display_tau(sc, arm, r.tau_recursive), tu)}")
         lines.append(f"  MuJoCo inverse      {fquantity(display_tau(sc, arm, r.tau_mujoco), tu)}"
                      f"   (differs by {fg(r.mujoco_difference, 2)} rel., the recursive method by "
-                     f"{fg(_rel(r), 2)} rel., relative to the torque scale)")
+                     f"{fg(_rel(r), 2)} rel., relative to the torque scale or round-off floor)")
         if r.case.tau_claimed is not None:
             lines.append(f"  claimed             {fquantity(display_tau(sc, arm, r.case.tau_claimed), tu)}")
         for s in singularity_flags(r):
