@@ -7,7 +7,12 @@
 Every figure is a ratio of two subprocesses timed back to back (an interleaved pair: the order
 alternates from pair to pair, so a machine that speeds up or slows down does not favour either
 side); the median of the pairs is printed, with the range. The load average is printed with the
-results: on a busy machine the ratios are what counts. Comparisons:
+results: on a busy machine the ratios are what counts. Every timed command runs as a user's install
+runs it, with Python's bytecode cache: ``PYTHONDONTWRITEBYTECODE`` is removed from the children's
+environment (a wheel install compiles its modules to ``.pyc``; an editable one writes them on first
+import), and each command runs once untimed before its pairs, so that the caches exist (without
+them every eqcheck module is compiled from source at every start, about 0.1 s). The test suite's
+environment is not touched. Comparisons:
 
 * **run**: ``eqcheck run SCENARIO --no-log`` of ``--cases`` (256) seed-arm cases (random poses
   within the limits, a tip load, 2 s at 1 ms) vs ``baseline_mj_step.py``, a hand-written Python
@@ -51,9 +56,16 @@ def eqcheck_cmd() -> list[str]:
     return [str(exe)] if exe.is_file() else [sys.executable, "-m", "eqcheck"]
 
 
+def user_env() -> dict[str, str]:
+    """This process's environment with Python's bytecode cache on, as a user's install has it."""
+    env = dict(os.environ)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    return env
+
+
 def timed(cmd: list[str], cwd: Path) -> float:
     t0 = time.perf_counter()
-    p = subprocess.run(cmd, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    p = subprocess.run(cmd, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=user_env())
     dt = time.perf_counter() - t0
     if p.returncode not in (0, 1):  # 1: some case failed (a verdict, not an error)
         raise SystemExit(f"{' '.join(cmd)}: exit status {p.returncode}\n{p.stderr[-2000:]}")
@@ -61,7 +73,12 @@ def timed(cmd: list[str], cwd: Path) -> float:
 
 
 def pairs(a: list[str], b: list[str], n: int, cwd: Path, before=None) -> list[tuple[float, float]]:
-    """n interleaved pairs (t_a, t_b); ``before()`` runs untimed before every command (cleanup)."""
+    """n interleaved pairs (t_a, t_b), after one untimed run of each command (it writes the bytecode caches);
+    ``before()`` runs untimed before every command (cleanup)."""
+    for cmd in (a, b):
+        if before:
+            before()
+        timed(cmd, cwd)
     out = []
     for k in range(n):
         order = (a, b) if k % 2 == 0 else (b, a)
