@@ -299,7 +299,8 @@ def _polygon_radius(R: np.ndarray, W: np.ndarray) -> float | None:
     Q = np.vstack([W, -W])
     # drop the points inside the polygon of the extreme points in 16 directions (Akl-Toussaint)
     ang = np.linspace(0, 2 * np.pi, 16, endpoint=False)
-    ext = np.unique(np.argmax(Q @ np.stack([np.cos(ang), np.sin(ang)]), axis=0))
+    # the distinct extreme points, in index order (np.unique's result; bincount does not import numpy.ma)
+    ext = np.flatnonzero(np.bincount(np.argmax(Q @ np.stack([np.cos(ang), np.sin(ang)]), axis=0)))
     if len(ext) >= 3:
         E = Q[ext]
         E = E[np.argsort(np.arctan2(E[:, 1], E[:, 0]))]

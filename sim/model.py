@@ -33,6 +33,9 @@ DISABLED = (
     mujoco.mjtDisableBit.mjDSBL_SPRING,
     mujoco.mjtDisableBit.mjDSBL_DAMPER,
     mujoco.mjtDisableBit.mjDSBL_AUTORESET,  # a diverging run must show as diverged, not restart from qpos0
+    # with contacts, limits, equalities and friction loss off no constraint can exist (nefc = 0): skipping the
+    # constraint stage changes no number (qacc is qacc_smooth either way; tests/test_rollout.py) and saves its time
+    mujoco.mjtDisableBit.mjDSBL_CONSTRAINT,
 )
 
 

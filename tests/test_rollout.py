@@ -98,3 +98,26 @@ def test_a_model_with_constraints_is_rolled_out_in_one_segment(monkeypatch):
     assert 0.29 < np.max(got[:, :, 1]) < 0.45 < np.max(free[:, :, 1]), "the limit (soft) held q1"
     for i in range(n):
         assert np.array_equal(got[i], R.simulate_steps(m, q0[i], ctrl[i], xfrc[i], nstep))
+
+
+@pytest.mark.parametrize("integrator", ["Euler", "RK4", "implicitfast"])
+def test_skipping_the_constraint_stage_changes_nothing_without_constraints(integrator):
+    """The check model also sets mjDSBL_CONSTRAINT (`sim.model.DISABLED`): with contacts, limits, equalities and
+    friction loss off there is no constraint, so the trajectories are the same bit for bit; with the limits on
+    (negative control) skipping the stage lets q1 through its limit."""
+    from eqcheck.sim.model import DISABLED
+
+    assert mujoco.mjtDisableBit.mjDSBL_CONSTRAINT in DISABLED and all(b in DISABLED for b in FREE)
+    skip = int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    n, nstep = 4, 300
+    for free in (True, False):
+        m = _model(integrator, constraint_free=free)
+        q0, ctrl, xfrc = _inputs(m, n)
+        ctrl[:, 0] = 5.0  # drives q1 into its limit (when the limit is on)
+        with_stage = R.simulate_batch([m] * n, q0, ctrl, xfrc, nstep)
+        m.opt.disableflags |= skip
+        without = R.simulate_batch([m] * n, q0, ctrl, xfrc, nstep)
+        if free:
+            assert np.array_equal(with_stage, without)
+        else:
+            assert np.max(with_stage[:, :, 1]) < 0.45 < np.max(without[:, :, 1]), "the limit held q1 only with it"
