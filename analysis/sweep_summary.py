@@ -29,7 +29,7 @@ import threading
 
 import numpy as np
 
-__all__ = ["SweepSummary", "FINE_BINS", "SHOWN_BINS"]
+__all__ = ["SweepSummary", "FINE_BINS", "SHOWN_BINS", "sorted_unique"]
 
 FINE_BINS = 4096
 SHOWN_BINS = 60
@@ -149,7 +149,7 @@ class SweepSummary:
                     with self._lock:
                         self._floor[j] = max(self._floor[j], thr)
             keep.append(top if idx is None else idx[top])
-        return np.unique(np.concatenate(keep)) if keep else np.zeros(0, np.int64)
+        return sorted_unique(np.concatenate(keep)) if keep else np.zeros(0, np.int64)
 
     def _top(self, flat: np.ndarray) -> np.ndarray:
         """Rows of ``flat`` among the ``ncandidate`` largest of some column (ties: lowest row first), sorted."""
@@ -166,7 +166,7 @@ class SweepSummary:
             above = np.flatnonzero(col > thr)
             keep.append(above)
             keep.append(np.flatnonzero(col == thr)[: c - len(above)])
-        return np.unique(np.concatenate(keep))
+        return sorted_unique(np.concatenate(keep))
 
     def _merge(self) -> None:
         idx = np.concatenate([c[0] for c in self._cand])
@@ -283,6 +283,15 @@ class SweepSummary:
         c = np.zeros(nb * g, np.int64)
         c[:nf] = self.counts[j, :nf]
         return np.arange(nb + 1) * (g * width), c.reshape(nb, g).sum(axis=1)
+
+
+def sorted_unique(a: np.ndarray) -> np.ndarray:
+    """The distinct values of the 1-D integer array ``a``, sorted: ``np.unique(a)``, without the import of numpy.ma that
+    np.unique makes on its first call (~20 ms of a command's time, while the sweep runs)."""
+    a = np.sort(a)
+    if a.size > 1:
+        a = a[np.concatenate(([True], a[1:] != a[:-1]))]
+    return a
 
 
 def _halve(c: np.ndarray) -> None:

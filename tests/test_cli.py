@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -245,3 +246,35 @@ def test_run_summary_counts_each_verdict():
              {"passed": False, "verdict": "fail"}, {"passed": True}, {"passed": False}]
     assert run_summary(cases) == {"cases": 5, "passed": 2, "failed": 2, "undecided": 1}
     assert run_summary([]) == {"cases": 0, "passed": 0, "failed": 0, "undecided": 0}
+
+
+def test_the_program_freezes_its_objects_before_it_exits_a_call_does_not(capsys, monkeypatch):
+    """`main()` as the program (argv None: the console script) freezes the objects for the exit (`gc.freeze`);
+    `main(argv)` called from Python (as here, and by users' scripts) leaves the collector as it was: the
+    negative control. Both give the same output."""
+    import gc
+
+    from eqcheck.cli.main import main
+
+    gc.unfreeze()
+    try:
+        argv = ["torques", str(LECTURE), "--q", "30,45", "--json"]
+        assert main(argv) == 0 and gc.get_freeze_count() == 0
+        called = capsys.readouterr().out
+        monkeypatch.setattr(sys, "argv", ["eqcheck", *argv])
+        assert main() == 0 and gc.get_freeze_count() > 0
+        assert capsys.readouterr().out == called
+    finally:
+        gc.unfreeze()
+
+
+def test_every_command_runs_openblas_on_one_thread_unless_the_user_chose(tmp_path):
+    """Before numpy is imported, every command (the sweep too) asks OpenBLAS for one thread; a user's own
+    setting is kept (negative control)."""
+    code = ("import os; from eqcheck.cli.main import main; "
+            "print(main(['sweep', 'missing.toml', '-o', 'out']), os.environ.get('OPENBLAS_NUM_THREADS'))")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    for given, want in ((None, "1"), ("2", "2")):
+        res = subprocess.run([sys.executable, "-P", "-c", code], capture_output=True, text=True, cwd=tmp_path,
+                             env=env if given is None else dict(env, OPENBLAS_NUM_THREADS=given))
+        assert res.stdout.split() == ["2", want], res.stdout + res.stderr

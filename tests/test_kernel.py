@@ -5,6 +5,7 @@ per-chunk task function that a Dask worker runs."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -134,6 +135,49 @@ def test_a_map_child_that_fails_leaves_the_error_to_the_parent(tmp_path):
     idle = MapChild.start()
     idle.cancel()  # nothing to draw: the child exits
     assert idle.proc is None and idle.finish() is None
+
+
+def test_an_idle_map_child_is_stopped_not_waited_for(tmp_path):
+    """`cancel` of a child given nothing (bad input found after the early start) stops it at once: it is reaped,
+    ended by a signal (it was still importing matplotlib), and nothing of it is left. Negative control: a child
+    given a map is waited for, exits on its own (status 0) and its PNG is there."""
+    import signal
+
+    from eqcheck.report.sweep_map import MapChild
+
+    idle = MapChild.start()
+    proc = idle.proc
+    idle.cancel()
+    assert idle.proc is None and proc.returncode is not None
+    if sys.platform != "win32":
+        assert proc.returncode == -signal.SIGKILL
+    busy = MapChild.start()
+    proc = busy.proc
+    busy.draw(_small_sweep(), tmp_path / "m.png")
+    busy.cancel()
+    assert proc.returncode == 0 and busy.sent[1].is_file()
+
+
+def test_bad_input_stops_the_early_map_child(tmp_path, monkeypatch):
+    """`eqcheck sweep` starts its map's child before it reads the model: bad input (exit 2) stops and reaps it,
+    and nothing is written. (A good sweep waits for it: the CLI tests of tests/test_sweep.py read its PNG.)"""
+    import eqcheck.report.sweep_map as sweep_map
+    from eqcheck.cli.main import main
+
+    started = []
+    real_start = sweep_map.MapChild.start.__func__
+
+    def spy(cls):
+        child = real_start(cls)
+        started.append((child, child.proc))
+        return child
+
+    monkeypatch.setattr(sweep_map.MapChild, "start", classmethod(spy))
+    monkeypatch.delitem(sys.modules, "matplotlib.figure", raising=False)  # as in a fresh process: a child draws
+    model = REPO / "models" / "seed_arm_rr.toml"
+    assert main(["sweep", str(model), "--grid", "elbow=0:1:0.1", "-o", str(tmp_path / "bad")]) == 2
+    (child, proc), = started
+    assert child.proc is None and proc.returncode is not None and not (tmp_path / "bad").exists()
 
 
 def test_a_few_poses_are_drawn_by_jumping_to_them():

@@ -201,3 +201,20 @@ def test_histogram_range_does_not_depend_on_a_first_chunk_of_zeros():
     zeros = SweepSummary(10, 1, 1)
     zeros.add(0, np.zeros((10, 1, 1)))
     assert zeros.range[0] == 1.0 and zeros.histogram(0)[1].tolist() == [10]
+
+
+def test_sorted_unique_is_np_unique():
+    """The candidates' index sets are deduplicated without np.unique (whose first call imports numpy.ma while the
+    sweep runs): the same values, sorted, of the same dtype, on empty, single, all-equal and random arrays; and
+    duplicates really go (negative control: the input itself is not what comes back)."""
+    from eqcheck.analysis.sweep_summary import sorted_unique
+
+    rng = np.random.default_rng(5)
+    cases = [np.zeros(0, np.int64), np.array([7]), np.full(9, 3), rng.integers(0, 50, 400), rng.integers(0, 10**9, 64),
+             np.arange(100)[::-1].copy()]
+    for a in cases:
+        got = sorted_unique(a.copy())
+        want = np.unique(a)
+        assert got.dtype == want.dtype and np.array_equal(got, want)
+    dup = np.array([4, 1, 4, 2, 1])
+    assert not np.array_equal(sorted_unique(dup), np.sort(dup)) and sorted_unique(dup).tolist() == [1, 2, 4]

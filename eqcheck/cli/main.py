@@ -313,13 +313,14 @@ def _attach_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
-def _blas_one_thread(command: str) -> None:
+def _blas_one_thread() -> None:
     """OpenBLAS (numpy's, scipy's) on one thread, unless the user chose: eqcheck's matrices are nq x nq, too
     small for BLAS threads to help, and OpenBLAS's threads spin on the cores after each call, taking them from
     MuJoCo's rollout threads (measured: the verdict's linear responses of 256 cases 3x slower, beside a rollout
     that then ran slower too). Before numpy is imported (the parser imports neither numpy nor MuJoCo).
-    The sweep (`eqcheck.cli.sweep`) keeps the default: its own threads do its work."""
-    if command != "sweep" and "numpy" not in sys.modules:
+    The sweep too: its kernel makes no BLAS call (its own threads do its work), and the threads OpenBLAS starts
+    with numpy cost ~0.08 CPU-s in each of its processes (measured: the sweep and its map's child)."""
+    if "numpy" not in sys.modules:
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
@@ -333,7 +334,21 @@ def _headless() -> None:
 
 def main(argv=None) -> int:
     """Run one command. Exit status 0/1 as the command says, 2 on bad input or an output that cannot be
-    written (one line on stderr), 130 on SIGINT and 143 on SIGTERM (one line; nothing half-written is left)."""
+    written (one line on stderr), 130 on SIGINT and 143 on SIGTERM (one line; nothing half-written is left).
+
+    ``argv`` None: the process's own command line (the console script, ``python -m eqcheck``), after which the
+    process exits: its objects are then frozen (`gc.freeze`) so that the interpreter's last collection does not
+    walk them all again (numpy, MuJoCo and the command's results: 40-150 ms of every command's exit, measured).
+    Every output is already closed by then (atomic writes); exit handlers still run."""
+    status = _main(argv)
+    if argv is None:
+        import gc
+
+        gc.freeze()
+    return status
+
+
+def _main(argv) -> int:
     import signal
     import threading
 
@@ -344,7 +359,7 @@ def main(argv=None) -> int:
     except BrokenPipeError:
         return _closed_pipe()
     _headless()
-    _blas_one_thread(args.command)
+    _blas_one_thread()
     previous = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _on_sigterm)

@@ -227,13 +227,26 @@ def _client(address: str | None, security=None):
 
 
 def cmd_sweep(args) -> int:
+    from eqcheck.report.sweep_map import MapChild
+
+    # the map's child process starts first: it imports matplotlib while this process imports its own modules,
+    # reads the model and sweeps the poses (a process that has matplotlib already draws the map itself); bad
+    # input found meanwhile stops it at once (`MapChild.cancel`)
+    mapper = MapChild.start() if "matplotlib.figure" not in sys.modules else None
+    try:
+        return _sweep(args, mapper)
+    finally:
+        if mapper is not None:
+            mapper.cancel()  # (after finish: nothing left to do)
+
+
+def _sweep(args, mapper) -> int:
     from eqcheck.analysis.sweep import Payload, make_spec, sweep
     from eqcheck.analysis.wrench import resolve_load
     from eqcheck.models.mjcf import load_arm
     from eqcheck.cli.progress import Steps
     from eqcheck.models.scenario import model_units, reach_warning
     from eqcheck.report.plots import plot_map, sweep_size
-    from eqcheck.report.sweep_map import MapChild
     from eqcheck.sim.sweep import save_npz, verify
 
     for name, val in (("--samples", args.samples), ("--chunk", args.chunk), ("--threads", args.threads)):
@@ -303,41 +316,34 @@ def cmd_sweep(args) -> int:
         raise _fail("--tls-ca-file" if args.tls_ca_file else "--tls-cert" if args.tls_cert else "--tls-key",
                     "needs --scheduler tls://HOST:PORT")
     client = _client(args.scheduler, security)
-    # the map's child process starts now: matplotlib is imported while the poses are swept (a process that has
-    # matplotlib already draws the map itself)
-    mapper = MapChild.start() if "matplotlib.figure" not in sys.modules else None
     try:
-        try:
-            with Steps(spec.npose, "sweep", unit="pose", unit_scale=True) as steps:  # on a terminal only
-                res = sweep(arm, spec, chunk=args.chunk, method=args.method, client=client,
-                            threads=args.threads or os.cpu_count() or 1, progress=steps.part(spec.npose),
-                            keep_poses=args.save_poses, ncandidate=max(64, args.verify))
-        finally:
-            if client is not None:
-                client.close()
-        with Steps(2 + bool(args.verify), "sweep: writing", min_total=1) as steps:  # on a terminal only
-            steps.step("writing sweep.npz", 0)
-            make_output_dir(out_dir)
-            npz = save_npz(res, out_dir / "sweep.npz", save_poses=args.save_poses)
-            steps.step("drawing sweep.png")
-            angle_shown, length_shown = shown_units(args)
-            drawing = dict(angle_unit=angle_shown, length_unit=length_shown,
-                           title=f"{arm.name}: {spec.mode} sweep, {sweep_size(spec.npose, len(spec.payload_masses))}")
-            if mapper is not None:  # drawn by the child while the worst poses are simulated here
-                mapper.draw(res, out_dir / "sweep.png", **drawing)
-            else:
-                png = plot_map(res, out_dir / "sweep.png", **drawing)
-            checks = []
-            if args.verify:
-                steps.step(f"verifying the {args.verify} worst poses in MuJoCo")
-                checks = verify(res, arm, model, args.verify, duration=args.duration, timestep=args.timestep,
-                                tolerance=args.tolerance)
-            if mapper is not None:
-                png = mapper.finish()
-            steps.step("done")
+        with Steps(spec.npose, "sweep", unit="pose", unit_scale=True) as steps:  # on a terminal only
+            res = sweep(arm, spec, chunk=args.chunk, method=args.method, client=client,
+                        threads=args.threads or os.cpu_count() or 1, progress=steps.part(spec.npose),
+                        keep_poses=args.save_poses, ncandidate=max(64, args.verify))
     finally:
+        if client is not None:
+            client.close()
+    with Steps(2 + bool(args.verify), "sweep: writing", min_total=1) as steps:  # on a terminal only
+        steps.step("writing sweep.npz", 0)
+        make_output_dir(out_dir)
+        npz = save_npz(res, out_dir / "sweep.npz", save_poses=args.save_poses)
+        steps.step("drawing sweep.png")
+        angle_shown, length_shown = shown_units(args)
+        drawing = dict(angle_unit=angle_shown, length_unit=length_shown,
+                       title=f"{arm.name}: {spec.mode} sweep, {sweep_size(spec.npose, len(spec.payload_masses))}")
+        if mapper is not None:  # drawn by the child while the worst poses are simulated here
+            mapper.draw(res, out_dir / "sweep.png", **drawing)
+        else:
+            png = plot_map(res, out_dir / "sweep.png", **drawing)
+        checks = []
+        if args.verify:
+            steps.step(f"verifying the {args.verify} worst poses in MuJoCo")
+            checks = verify(res, arm, model, args.verify, duration=args.duration, timestep=args.timestep,
+                            tolerance=args.tolerance)
         if mapper is not None:
-            mapper.cancel()  # (after finish: nothing left to do)
+            png = mapper.finish()
+        steps.step("done")
     worst = res.worst()
     over = [w["joint"] for w in worst if w["headroom"] is not None and w["headroom"] < 0]
     passed = all(c.held for c in checks) and not over

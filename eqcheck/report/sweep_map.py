@@ -38,6 +38,7 @@ class MapChild:
         nothing, and `finish` draws in-process."""
         env = dict(os.environ)
         env.setdefault("MPLBACKEND", "Agg")
+        env.setdefault("OPENBLAS_NUM_THREADS", "1")  # it draws: OpenBLAS's threads would only cost it (~0.08 s)
         try:
             proc = subprocess.Popen([sys.executable, "-P", "-m", "eqcheck.report.sweep_map"], env=env,
                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -80,7 +81,23 @@ class MapChild:
         return plot_map(data, path, **options)
 
     def cancel(self) -> None:
-        """Nothing to draw after all (an error): let the child exit."""
+        """Nothing to draw after all (an error, or bad input found after `start`): a child given nothing is
+        stopped at once (it may still be importing matplotlib: nothing of it is worth waiting for); one given a
+        map is waited for (its PNG appears only when complete)."""
+        if self.sent is None and self.proc is not None:
+            proc, self.proc = self.proc, None
+            try:
+                proc.kill()
+            except OSError:
+                pass
+            for pipe in (proc.stdin, proc.stdout, proc.stderr):
+                if pipe is not None:
+                    try:
+                        pipe.close()
+                    except OSError:
+                        pass
+            proc.wait()
+            return
         self._wait()
 
     def _wait(self) -> dict:
@@ -108,6 +125,9 @@ class MapChild:
 
 
 def _child() -> int:
+    import gc
+
+    gc.disable()  # a short-lived process: matplotlib's many objects would be scanned again and again, for nothing
     import matplotlib
 
     matplotlib.use("Agg")
@@ -135,4 +155,7 @@ def _child() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(_child())
+    status = _child()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)  # the PNG is complete and its line sent: no interpreter teardown on the parent's path
