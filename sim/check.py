@@ -34,7 +34,7 @@ from eqcheck.sim.rollout import (CONTROL_SPEC, STATE_SPEC, segment_steps, simula
 from eqcheck.analysis.linear import Response, Stability, linear_response, response_stack
 from eqcheck.analysis.resolution import CHUNK as HORIZON_CHUNK, Horizon, horizons
 from eqcheck.analysis.roundoff import relative_difference, torque_magnitudes
-from eqcheck.sim.verdict import Verdict, judge
+from eqcheck.sim.verdict import Verdict, judge_batch
 from eqcheck.sim.wrenches import generalized_load, xfrc_applied
 
 MUJOCO_AGREEMENT = 1e-9  # relative: analytic vs MuJoCo inverse dynamics
@@ -620,22 +620,24 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
                     Q[n, breaks[k].step + 1:] = np.nan
                     V[n, breaks[k].step + 1:] = np.nan
             D = Q - np.array([items[jobs[k][0]].q_sim for k in ks], float).reshape(len(ks), 1, -1)
-            for n, k in enumerate(ks):
+            its = [items[jobs[k][0]] for k in ks]
+            extras = [[str(x) for x in sats[k]] for k in ks]
+            stopped = [None if k not in breaks else
+                       (breaks[k].step * it.case.timestep,
+                        f"MuJoCo stopped simulating the case at t = {breaks[k].step * it.case.timestep:.6g} s "
+                        f"({breaks[k].what}): the run diverged") for k, it in zip(ks, its)]
+            verdicts = judge_batch(  # the runs of one model and time grid: `judge` of each, reduced at once
+                time=time, drifts=D, responses=[responses[jobs[k][0]] for k in ks],
+                horizons=[hzs[jobs[k][0]] for k in ks], tolerances=[it.case.tolerance for it in its],
+                tau_scales=[it.tau_scale for it in its],
+                linear_sizes=[linear_size(it.arm, it.case.tolerance) for it in its],
+                residuals=[residuals[k] for k in ks], residual_floors=[it.tau_floor for it in its],
+                extra_reasons=extras, stopped=stopped, joint_names=[it.arm.joint_names for it in its],
+                joint_units=[[j.unit for j in it.arm.joints] for it in its])
+            for n, (k, it, extra, verdict) in enumerate(zip(ks, its, extras, verdicts)):
                 i, label, tau = jobs[k]
-                it = items[i]
                 q, qdot, drift = Q[n], V[n], D[n]
-                extra = [str(x) for x in sats[k]]
-                stopped = None
-                if k in breaks:
-                    stopped = (breaks[k].step * it.case.timestep,
-                               f"MuJoCo stopped simulating the case at t = {breaks[k].step * it.case.timestep:.6g} s "
-                               f"({breaks[k].what}): the run diverged")
                 effort = np.broadcast_to(joint_effort(it.cm, ctrls[k]), q.shape)  # constant: one row, read-only
-                verdict = judge(time=time, drift=drift, response=responses[i], horizon=hzs[i],
-                                tolerance=it.case.tolerance, tau_scale=it.tau_scale,
-                                linear_size=linear_size(it.arm, it.case.tolerance), residual=residuals[k],
-                                residual_floor=it.tau_floor, extra_reasons=extra, stopped=stopped,
-                                joint_names=it.arm.joint_names, joint_units=[j.unit for j in it.arm.joints])
                 runs[(i, label)] = Run(label, tuple(map(float, tau)), tuple(map(float, ctrls[k])), time, q, qdot,
                                        effort, drift, verdict, tuple(extra), tuple(sats[k]))
             stability.update((i, responses[i].stability) for i in part)  # G of the batch goes with its responses

@@ -32,7 +32,7 @@ import numpy as np
 from eqcheck.analysis.linear import Response
 from eqcheck.analysis.resolution import FLOOR_SHARE, MIN_STEPS, NONLINEAR, Horizon
 
-__all__ = ["PASS", "FAIL", "UNDECIDED", "Verdict", "judge", "horizon_method", "residual_text", "LINEAR_DRIFT",
+__all__ = ["PASS", "FAIL", "UNDECIDED", "Verdict", "judge", "judge_batch", "horizon_method", "residual_text", "LINEAR_DRIFT",
            "NONLINEAR", "LINEAR_WARN", "LINEAR_LIMIT", "USEFUL_SHARE", "implied_torque_error"]
 
 PASS, FAIL, UNDECIDED = "pass", "fail", "undecided"
@@ -154,7 +154,68 @@ def judge(
     nt = len(time)
     last = min(horizon.last, nt - 1)
     max_drift = float(worst[: last + 1].max()) if drift[: last + 1].size else 0.0
+    window = np.where(np.isfinite(drift[: last + 1]), np.abs(drift[: last + 1]), np.inf)
+    peak = window.max(axis=0) if window.size else np.zeros(drift.shape[1] if drift.ndim == 2 else 0)
     implied = _implied(response.G[: last + 1], drift[: last + 1], worst[: last + 1])
+    return _decide(time=time, response=response, horizon=horizon, tolerance=tolerance, tau_scale=tau_scale,
+                   linear_size=linear_size, residual=residual, residual_floor=residual_floor,
+                   extra_reasons=extra_reasons, stopped=stopped, joint_names=joint_names, joint_units=joint_units,
+                   last=last, max_drift=max_drift, max_drift_full=float(worst.max()) if drift.size else 0.0,
+                   final_drift=drift[-1], peak=peak, implied=implied)
+
+
+def judge_batch(*, time: np.ndarray, drifts: np.ndarray, responses, horizons, tolerances, tau_scales, linear_sizes,
+                residuals, residual_floors, extra_reasons, stopped, joint_names, joint_units) -> list[Verdict]:
+    """`judge` of n runs on one time grid, the drift's reductions made for all runs at once: the same Verdicts.
+
+    time (nt,) s; drifts (n x nt x nq); every other argument a sequence of n, each
+    element what `judge` takes under that name (``tolerances`` its ``tolerance``, ...).
+    """
+    D = np.asarray(drifts, float)
+    n = len(D)
+    per_run = [dict(response=responses[i], horizon=horizons[i], tolerance=tolerances[i], tau_scale=tau_scales[i],
+                    linear_size=linear_sizes[i], residual=residuals[i], residual_floor=residual_floors[i],
+                    extra_reasons=extra_reasons[i], stopped=stopped[i], joint_names=joint_names[i],
+                    joint_units=joint_units[i]) for i in range(n)]
+    if D.ndim != 3 or not n or not D.shape[1] or not D.shape[2] or D.shape[1] != len(time):
+        return [judge(time=time, drift=D[i], **kw) for i, kw in enumerate(per_run)]
+    nt, nq = D.shape[1], D.shape[2]
+    A = np.abs(D)
+    worst = A[:, :, 0].copy()  # `_row_max` of every run (n x nt)
+    for j in range(1, nq):
+        np.maximum(worst, A[:, :, j], out=worst)  # NaN propagates
+    worst[~np.isfinite(worst)] = np.inf
+    lasts = np.minimum(np.array([h.last for h in horizons], int), nt - 1)
+    full = bool(np.all(lasts == nt - 1))
+    within = None if full else np.arange(nt)[None, :] <= lasts[:, None]  # (n x nt): the judged steps
+    max_drift = (worst if full else np.where(within, worst, -np.inf)).max(axis=1)
+    max_full = worst.max(axis=1)
+    peak = np.empty((n, nq))  # per joint over the horizon; a non-finite state makes it inf
+    for j in range(nq):
+        np.max(A[:, :, j] if full else np.where(within, A[:, :, j], -np.inf), axis=1, out=peak[:, j])
+    peak[~np.isfinite(peak)] = np.inf
+    # `_implied`'s fit: up to the first large (or non-finite) drift within the horizon, at least 3 samples
+    large = ~(worst <= LINEAR_DRIFT)
+    first = np.argmax(large, axis=1)
+    stop = np.where(large[np.arange(n), first] & (first <= lasts), first, lasts + 1)
+    nfit = np.maximum(stop, np.minimum(3, lasts + 1))
+    lead = np.all(np.isfinite(D[:, 0]), axis=1)  # the fit needs finite leading samples (the first two)
+    if nt > 1:
+        lead &= np.all(np.isfinite(D[:, 1]), axis=1) | (lasts < 1)
+    out = []
+    for i, kw in enumerate(per_run):
+        G = kw["response"].G
+        implied = _fit(G, D[i], int(nfit[i])) if lead[i] else np.full(nq, np.nan)
+        out.append(_decide(time=time, **kw, last=int(lasts[i]), max_drift=float(max_drift[i]),
+                           max_drift_full=float(max_full[i]), final_drift=D[i, -1], peak=peak[i], implied=implied))
+    return out
+
+
+def _decide(*, time, response, horizon, tolerance, tau_scale, linear_size, residual, residual_floor, extra_reasons,
+            stopped, joint_names, joint_units, last, max_drift, max_drift_full, final_drift, peak, implied) -> Verdict:
+    """`judge` from the drift's figures: ``last`` judged step, ``max_drift`` over it, ``max_drift_full``,
+    ``final_drift`` (nq,), ``peak`` (nq,) per joint over the horizon, ``implied`` (nq,)."""
+    nt = len(time)
     fid = response.fidelity
     represented = fid is None or fid.represented
     fails = list(extra_reasons)
@@ -164,8 +225,7 @@ def judge(
     if diverged and represented:
         fails.append("the simulation diverged (non-finite state)")
     if max_drift > tolerance:
-        window = np.where(np.isfinite(drift[: last + 1]), np.abs(drift[: last + 1]), np.inf)
-        j = int(np.argmax(window.max(axis=0)))
+        j = int(np.argmax(peak))
         name = joint_names[j] if joint_names is not None else f"joint #{j}"
         unit = f" {joint_units[j]}" if joint_units is not None else ""
         fails.append(f"drift {max_drift:.3g}{unit} exceeds tolerance {tolerance:.3g}{unit} (largest at {name})")
@@ -206,8 +266,8 @@ def judge(
     return Verdict(
         verdict=state,
         max_drift=max_drift,
-        max_drift_full=float(worst.max()) if drift.size else 0.0,
-        final_drift=tuple(float(x) for x in drift[-1]),
+        max_drift_full=max_drift_full,
+        final_drift=tuple(float(x) for x in final_drift),
         horizon=horizon.seconds,
         resolution=tuple(float(x) * grow for x in horizon.resolution),
         resolution_worst=float(horizon.resolution_worst) * grow,
@@ -262,7 +322,12 @@ def _implied(G: np.ndarray, drift: np.ndarray, worst: np.ndarray) -> np.ndarray:
     large = ~(worst <= LINEAR_DRIFT)  # the fit stops before the first large (or non-finite) drift
     first = int(np.argmax(large)) if len(large) else 0
     small = first if len(large) and large[first] else len(large)
-    n = max(small, min(3, len(drift)))
+    return _fit(G, drift, max(small, min(3, len(drift))))
+
+
+def _fit(G: np.ndarray, drift: np.ndarray, n: int) -> np.ndarray:
+    """The least-squares dtau of the first ``n`` samples: drift[:n] ~ G[:n] dtau (0 when G is; NaN when not finite)."""
+    nq = drift.shape[1]
     A = G[:n].reshape(-1, nq)
     b = drift[:n].reshape(-1)
     if not np.any(A) or not np.all(np.isfinite(A)):

@@ -8,6 +8,8 @@ the same, and never a laxer verdict.
 * `analysis.linear.discrete_G` (written time last) against plain stepping of the integrator;
 * the batched stability and fidelity against `classify` and `fidelity` case by case;
 * `sim.verdict.implied_torque_error` against its definition (non-finite drift, large drift);
+* `sim.verdict.judge_batch` (a batch's runs reduced at once) against `judge` run by run;
+* the run table's largest drift per joint (`report.tables.horizon_peaks`, joint by joint) against the window;
 * the check in pipelined batches (`sim.check.PIPELINE_CASES`) against one batch;
 * the scenario reader's shortcuts (one parse per file's bytes, numbers checked inline) against the slow path.
 """
@@ -235,3 +237,89 @@ def test_cross_is_numpys():
         a = rng.normal(size=3) * 10.0 ** rng.uniform(-30, 30, 3)
         b = rng.normal(size=3) * 10.0 ** rng.uniform(-30, 30, 3)
         assert np.array_equal(_cross(a, tuple(b)), np.cross(a, b))
+
+
+def _judge_inputs(n, nq, seed):
+    """Runs of random cases (stable and unstable) on one time grid: their responses, horizons and drifts, with
+    drift beyond the tolerance, non-finite states (from the start, within and after the horizon) and stops."""
+    from eqcheck.analysis.linear import response_stack
+
+    Ms, Ks, floors, tols = random_cases(n, nq, seed)
+    rs, G = response_stack(Ms, Ks, timestep=0.002, nstep=300, integrator="EULER")
+    hs = resolution.horizons(G, rs[0].time, tolerances=tols, floors=floors, phases=[r.phase for r in rs])
+    rng = np.random.default_rng(seed)
+    D = np.einsum("ntij,nj->nti", np.nan_to_num(G, posinf=0, neginf=0), rng.normal(size=(n, nq)) * 1e-9)
+    D += rng.normal(size=D.shape) * 1e-13
+    D[1::7] *= 1e6  # beyond the tolerance
+    D[2::7, 150:, 0] = np.nan  # diverged mid-run
+    D[3::7, 1:, -1] = np.inf  # diverged at once
+    D[4::7, 0, 0] = np.nan
+    D[5::7, 290:] = np.nan  # after most horizons
+    D[6::7, 2:, 0] += 0.01  # large (beyond the linear range) from step 2: the fit keeps its 3 leading samples
+    stopped = [(0.2, "MuJoCo stopped simulating the case at t = 0.2 s: the run diverged") if k % 5 == 0 else None
+               for k in range(n)]
+    kw = dict(responses=rs, horizons=hs, tolerances=list(tols), tau_scales=list(np.abs(rng.normal(size=(n, nq)))),
+              linear_sizes=list(tols * rng.uniform(1, 1e5, n)), residuals=list(rng.normal(size=(n, nq)) * 1e-12),
+              residual_floors=list(floors), extra_reasons=[["saturated: x"] if k % 6 == 1 else [] for k in range(n)],
+              stopped=stopped, joint_names=[tuple(f"j{i}" for i in range(nq))] * n,
+              joint_units=[["rad"] * nq] * n)
+    return rs[0].time, D, kw
+
+
+@pytest.mark.parametrize("nq", [1, 2, 3])
+def test_judge_batch_equals_judge_run_by_run(nq):
+    """`sim.verdict.judge_batch` (the drift's reductions over all runs at once) gives each run's `judge` Verdict,
+    every figure and sentence (compared by repr: NaN included); negative control: changing one run's drift
+    changes that run's verdict only, so runs are neither mixed up nor judged alike."""
+    from eqcheck.sim.verdict import judge, judge_batch
+
+    n = 42
+    time, D, kw = _judge_inputs(n, nq, seed=nq)
+    single = {"responses": "response", "horizons": "horizon", "tolerances": "tolerance", "tau_scales": "tau_scale",
+              "linear_sizes": "linear_size", "residuals": "residual", "residual_floors": "residual_floor"}
+    each = [judge(time=time, drift=D[i], **{single.get(k, k): v[i] for k, v in kw.items()}) for i in range(n)]
+    got = judge_batch(time=time, drifts=D, **kw)
+    assert [repr(v) for v in got] == [repr(v) for v in each]
+    assert {v.verdict for v in got} >= {"pass", "fail"} and len({v.horizon for v in got}) > 3
+    assert any(not v.implied_error or math.isnan(v.implied_error[0]) for v in got)
+    k = next(i for i, v in enumerate(got) if v.verdict == "pass")
+    D2 = D.copy()
+    D2[k, 3:5, 0] = 10 * kw["tolerances"][k]
+    again = judge_batch(time=time, drifts=D2, **kw)
+    assert again[k].verdict == "fail" and again[k].max_drift == 10 * kw["tolerances"][k]
+    assert [repr(v) for i, v in enumerate(again) if i != k] == [repr(v) for i, v in enumerate(got) if i != k]
+
+
+def test_horizon_peaks_equal_the_window():
+    """The run table's largest drift per joint up to the judged horizon, joint by joint, against the definition
+    (the window of the states up to the horizon, each non-finite entry made inf, its column maxima): NaN and inf
+    within and after the horizon, cut and full horizons, an empty window; negative control: the whole run's
+    maxima differ where the drift grows after the horizon."""
+    from types import SimpleNamespace
+
+    from eqcheck.report.tables import horizon_peaks
+
+    def definition(run, nq):
+        time, drift = np.asarray(run.time), np.asarray(run.drift, float)
+        window = np.abs(drift[time <= run.verdict.horizon + 1e-12]) if len(time) else np.zeros((0, nq))
+        window = np.where(np.isfinite(window), window, np.inf)
+        return window.max(axis=0) if window.size else np.zeros(nq)
+
+    rng = np.random.default_rng(4)
+    time = np.arange(501) * 0.002
+    checked = 0
+    for nq in (1, 2, 3):
+        for k in range(30):
+            drift = rng.normal(size=(501, nq)) * np.exp(time * rng.uniform(0, 8))[:, None] * 1e-9
+            if k % 5 == 1:
+                drift[rng.integers(0, 501), rng.integers(0, nq)] = np.nan
+            if k % 5 == 2:
+                drift[rng.integers(0, 501):, 0] = np.inf * rng.choice([-1, 1])
+            horizon = time[rng.integers(0, 501)] if k % 3 else time[-1]
+            run = SimpleNamespace(time=time, drift=drift, verdict=SimpleNamespace(horizon=float(horizon)))
+            got, want = horizon_peaks(run, nq), definition(run, nq)
+            assert np.array_equal(got, want)
+            checked += not np.array_equal(np.abs(drift).max(axis=0), want)
+        empty = SimpleNamespace(time=time, drift=np.ones((501, nq)), verdict=SimpleNamespace(horizon=-1.0))
+        assert np.array_equal(horizon_peaks(empty, nq), definition(empty, nq))
+    assert checked > 20, "the horizon mattered (the whole run's maxima differ)"

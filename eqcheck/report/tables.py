@@ -18,7 +18,8 @@ from eqcheck.models.scenario import Scenario
 from . import words
 from .format import fg, fquantity, joint_units, reasons_in_units, residual_in_units
 
-__all__ = ["case_table", "torque_table", "singularity_flags", "display_q", "display_tau", "q_units", "tau_units"]
+__all__ = ["case_table", "torque_table", "singularity_flags", "display_q", "display_tau", "q_units", "tau_units",
+           "horizon_peaks"]
 
 
 def display_q(sc: Scenario, arm, q) -> list[float]:
@@ -71,10 +72,7 @@ def _unit(sc: Scenario, kind: str) -> tuple[float, str]:
 def drift_text(sc: Scenario, arm, run) -> str:
     """The largest |q(t) - q0| of a run within its judged horizon, per joint kind, with the joint where it is:
     '1.2e-07 deg (joint2)', or '3e-08 deg (joint2), 1e-09 mm (joint1)' for a mixed arm."""
-    time, drift = np.asarray(run.time), np.asarray(run.drift, float)
-    window = np.abs(drift[time <= run.verdict.horizon + 1e-12]) if len(time) else np.zeros((0, arm.nq))
-    window = np.where(np.isfinite(window), window, np.inf)
-    per_joint = window.max(axis=0) if window.size else np.zeros(arm.nq)
+    per_joint = horizon_peaks(run, arm.nq)
     parts = []
     for kind in _kinds(arm):
         idx = [i for i, j in enumerate(arm.joints) if j.kind == kind]
@@ -83,6 +81,24 @@ def drift_text(sc: Scenario, arm, run) -> str:
         where = f" ({arm.joints[i].name})" if per_joint[i] > 0 else ""
         parts.append(f"{fg(per_joint[i] / scale, 3)} {unit}{where}")
     return ", ".join(parts)
+
+
+def horizon_peaks(run, nq: int) -> np.ndarray:
+    """Per joint (nq,), the largest |q(t) - q0| of a run up to its judged horizon (the states at times up to
+    ``verdict.horizon``), inf where a state there is not finite; zeros without states.
+
+    Joint by joint (a column's maximum: NaN propagates, then every non-finite peak is inf), which is
+    the maximum of the window with each non-finite entry made inf, without building that window.
+    """
+    time, drift = np.asarray(run.time), np.asarray(run.drift, float)
+    if not len(time) or not drift.size:
+        return np.zeros(nq)
+    window = drift[time <= run.verdict.horizon + 1e-12]
+    if not len(window):
+        return np.zeros(nq)
+    out = np.array([np.max(np.abs(window[:, j])) for j in range(nq)], float)
+    out[~np.isfinite(out)] = np.inf
+    return out
 
 
 def tolerance_text(sc: Scenario, arm, tolerance: float) -> str:
