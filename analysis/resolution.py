@@ -129,8 +129,8 @@ def horizons(Gs: np.ndarray, time: np.ndarray, *, tolerances, floors, phases=Non
     if nq == 2 and n:  # every case at once (`planar_radii`), each on its own rows
         counts = np.array([len(st) for st in steps])
         width = int(counts.max())
-        index = np.array([np.pad(st, (0, width - len(st)), mode="edge") if len(st) < width else st
-                          for st in steps])
+        index = np.array([np.concatenate([st, np.full(width - len(st), st[-1])]) if len(st) < width else st
+                          for st in steps])  # each padded with its last step (np.pad's "edge", without its cost)
         rows = Gs[np.arange(n)[:, None], index]  # (n x width x nq x nq)
         rows[np.arange(width)[None, :] >= counts[:, None]] = 0.0  # padding: zero rows, inside every hull
         r, exact = planar_radii(rows.reshape(n, width * nq, nq), counts=counts * nq)

@@ -21,6 +21,7 @@ Conventions (the same as MuJoCo's, so that an MJCF file maps one to one):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -140,22 +141,22 @@ class ArmModel:
     source: str = ""
     notes: tuple[str, ...] = field(default=(), compare=False)
 
-    # -- derived, read-only views -------------------------------------------------
-    @property
+    # -- derived, read-only views (of frozen fields: computed once per arm, kept in the instance) --
+    @cached_property
     def joints(self) -> tuple[Joint, ...]:
         """Every joint, in model (MuJoCo qpos) order."""
         return tuple(j for b in self.bodies for j in b.joints)
 
-    @property
+    @cached_property
     def joint_bodies(self) -> tuple[int, ...]:
         """For every joint (model order), the index of the body it moves."""
         return tuple(i for i, b in enumerate(self.bodies) for _ in b.joints)
 
-    @property
+    @cached_property
     def nq(self) -> int:
         return len(self.joints)
 
-    @property
+    @cached_property
     def joint_names(self) -> tuple[str, ...]:
         return tuple(j.name for j in self.joints)
 

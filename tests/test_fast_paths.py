@@ -10,6 +10,7 @@ the same, and never a laxer verdict.
 * `sim.verdict.implied_torque_error` against its definition (non-finite drift, large drift);
 * `sim.verdict.judge_batch` (a batch's runs reduced at once) against `judge` run by run;
 * the run table's largest drift per joint (`report.tables.horizon_peaks`, joint by joint) against the window;
+* the arm's derived views, kept per arm (`models.arm.ArmModel.joints`, ...), against their definitions;
 * the check in pipelined batches (`sim.check.PIPELINE_CASES`) against one batch;
 * the scenario reader's shortcuts (one parse per file's bytes, numbers checked inline) against the slow path.
 """
@@ -323,3 +324,22 @@ def test_horizon_peaks_equal_the_window():
         empty = SimpleNamespace(time=time, drift=np.ones((501, nq)), verdict=SimpleNamespace(horizon=-1.0))
         assert np.array_equal(horizon_peaks(empty, nq), definition(empty, nq))
     assert checked > 20, "the horizon mattered (the whole run's maxima differ)"
+
+
+def test_arm_views_are_kept_per_arm():
+    """ArmModel's derived views (joints, joint_bodies, nq, joint_names) are computed once per arm and kept: equal
+    to their definitions from the bodies, the same object on every access; an arm made from it with other bodies
+    (dataclasses.replace, negative control) has its own."""
+    import dataclasses
+
+    from eqcheck.models.scenario import load_scenario
+    import eqcheck.sim.check as check
+
+    sc = load_scenario(check.default_scenarios()[0])
+    arm = sc.arm(sc.cases[0])
+    assert arm.joints == tuple(j for b in arm.bodies for j in b.joints) and arm.joints is arm.joints
+    assert arm.joint_bodies == tuple(i for i, b in enumerate(arm.bodies) for _ in b.joints)
+    assert arm.nq == len(arm.joints) and arm.joint_names == tuple(j.name for j in arm.joints)
+    short = dataclasses.replace(arm, bodies=arm.bodies[:-1])
+    assert short.nq == sum(len(b.joints) for b in arm.bodies[:-1]) < arm.nq
+    assert short.joint_names == arm.joint_names[: short.nq] and short == dataclasses.replace(arm, bodies=arm.bodies[:-1])

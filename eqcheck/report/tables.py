@@ -87,16 +87,17 @@ def horizon_peaks(run, nq: int) -> np.ndarray:
     """Per joint (nq,), the largest |q(t) - q0| of a run up to its judged horizon (the states at times up to
     ``verdict.horizon``), inf where a state there is not finite; zeros without states.
 
-    Joint by joint (a column's maximum: NaN propagates, then every non-finite peak is inf), which is
-    the maximum of the window with each non-finite entry made inf, without building that window.
+    Joint by joint over the window's steps (a column's maximum: NaN propagates, then every non-finite
+    peak is inf), which is the maximum of the window with each non-finite entry made inf, without
+    copying the window.
     """
     time, drift = np.asarray(run.time), np.asarray(run.drift, float)
     if not len(time) or not drift.size:
         return np.zeros(nq)
-    window = drift[time <= run.verdict.horizon + 1e-12]
-    if not len(window):
+    within = time <= run.verdict.horizon + 1e-12
+    if not within.any():
         return np.zeros(nq)
-    out = np.array([np.max(np.abs(window[:, j])) for j in range(nq)], float)
+    out = np.array([np.max(np.abs(drift[:, j]), where=within, initial=-np.inf) for j in range(nq)], float)
     out[~np.isfinite(out)] = np.inf
     return out
 
