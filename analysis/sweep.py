@@ -59,7 +59,7 @@ __all__ = [
 ]
 
 SAMPLE_BLOCK = 1 << 16  # random samples are drawn in blocks of this many: independent of the chunking
-FEW_POSES = 64  # poses of one block drawn by jumping the generator to them
+DRAW_PIECE = 8192  # random poses drawn and turned joint-major this many at a time (in the core's cache)
 DEFAULT_CHUNK = 2 * SAMPLE_BLOCK  # poses per chunk (one Dask task): whole sample blocks, each drawn once
 MAX_POSES = 50_000_000  # poses x payloads: above this a sweep is refused (memory of the map)
 MAX_SWEEP_BYTES = 16 * 2**30  # memory of the map and what is derived from it: refused above this (24 GiB machine)
@@ -266,15 +266,17 @@ def poses_joint_major(spec: SweepSpec, start: int, stop: int, out: np.ndarray | 
         n_b = min(SAMPLE_BLOCK, spec.npose - b * SAMPLE_BLOCK)
         s0 = max(start, b * SAMPLE_BLOCK)
         s1 = min(stop, b * SAMPLE_BLOCK + n_b)
-        r0 = s0 - b * SAMPLE_BLOCK
-        if s1 - s0 <= FEW_POSES:  # a few poses (a worst case, again): jump to them instead of drawing the block
-            rng.bit_generator.advance(r0 * nq)  # one 64-bit draw per value (tests/test_kernel.py)
-            u = rng.random((s1 - s0, nq))
-        else:
-            u = rng.random((n_b, nq))[r0:r0 + s1 - s0]
-        dst = out[:, s0 - start:s1 - start]
-        np.multiply(u.T, width, out=dst)  # lo + (hi - lo) u
-        np.add(dst, lo, out=dst)
+        # only the poses asked for: the generator jumps to the first (one 64-bit draw per value,
+        # tests/test_kernel.py), then draws them a cache-sized piece at a time into one small array, each piece
+        # turned joint-major while it is in the cache: the values of drawing the whole block at once
+        rng.bit_generator.advance((s0 - b * SAMPLE_BLOCK) * nq)
+        u = np.empty((min(DRAW_PIECE, s1 - s0), nq))
+        for p0 in range(s0, s1, DRAW_PIECE):
+            p1 = min(p0 + DRAW_PIECE, s1)
+            piece = rng.random(out=u[:p1 - p0])
+            dst = out[:, p0 - start:p1 - start]
+            np.multiply(piece.T, width, out=dst)  # lo + (hi - lo) u
+            np.add(dst, lo, out=dst)
     return out
 
 

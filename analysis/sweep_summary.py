@@ -79,7 +79,7 @@ class SweepSummary:
         per_pose = absd[0] if npay == 1 else absd.max(axis=0)  # the worst payload of each pose (nq x m); NaN stays
         base = start * npay
         first = np.argmax(per_pose, axis=1)  # per joint: the first pose of the largest (or a NaN), as np.argmax
-        hi = per_pose.max(axis=1)  # NaN when a NaN is there
+        hi = per_pose[np.arange(nq), first]  # the largest, NaN when a NaN is there (= per_pose.max(axis=1))
         lo = per_pose.min(axis=1)
         clean = np.isfinite(hi)  # joints whose every value is finite (|tau| >= 0: the max is finite)
         best_k, best_f, rows = np.zeros(nq, np.int64), np.zeros(nq, np.int64), np.empty((nq, nq))

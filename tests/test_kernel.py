@@ -13,7 +13,8 @@ import pytest
 
 from chains import make_case, random_q
 from eqcheck.analysis.kernel import StaticKernel, kernel_for
-from eqcheck.analysis.sweep import Payload, make_spec, poses, poses_joint_major, sweep, tau_chunk, tau_joint_major
+from eqcheck.analysis.sweep import (SAMPLE_BLOCK, Payload, make_spec, poses, poses_joint_major, sweep, tau_chunk,
+                                    tau_joint_major)
 from eqcheck.analysis.sweep_summary import SweepSummary
 from eqcheck.analysis.wrench import Load
 from eqcheck.models.mjcf import load_arm
@@ -181,12 +182,24 @@ def test_bad_input_stops_the_early_map_child(tmp_path, monkeypatch):
 
 
 def test_a_few_poses_are_drawn_by_jumping_to_them():
-    """A worst case's pose is drawn again by advancing the block's generator: the same values as drawing the
-    whole block (numpy's PCG64 makes one 64-bit draw per float64)."""
+    """Any range of poses, drawn by jumping the block's generator to its first pose and drawing it piece by piece:
+    the values of the definition, lo + (hi - lo) u with u the whole block drawn at once from its own generator
+    (numpy's PCG64 makes one 64-bit draw per float64). Negative control: the generator of the next block does not
+    give them."""
     arm = load_arm(REPO / "models" / "seed_arm_rr.toml")
     spec = make_spec(arm, samples=200_000, seed=11)
-    block = poses_joint_major(spec, 65_536, 131_072)
-    for p in (65_536, 65_537, 100_000, 131_071):
-        assert np.array_equal(poses_joint_major(spec, p, p + 1)[:, 0], block[:, p - 65_536])
-    assert np.array_equal(poses_joint_major(spec, 131_000, 131_100), poses(spec, 131_000, 131_100).T)
-    assert np.array_equal(poses(spec, 199_990, 200_000), poses_joint_major(spec, 131_072, 200_000)[:, -10:].T)
+    lo = np.array([a.start for a in spec.axes])
+    width = np.array([a.stop for a in spec.axes]) - lo
+
+    def block(b):  # the definition, written out
+        n_b = min(SAMPLE_BLOCK, spec.npose - b * SAMPLE_BLOCK)
+        return (lo + width * np.random.default_rng([spec.seed, b]).random((n_b, arm.nq))).T
+
+    every = np.concatenate([block(b) for b in range(4)], axis=1)
+    assert every.shape == (arm.nq, spec.npose)
+    for a, z in ((65_536, 65_537), (65_537, 65_538), (100_000, 100_001), (131_071, 131_072), (131_000, 131_100),
+                 (5, 65_536), (1, 200_000), (0, 200_000), (70_000, 70_000 + 3 * 8192 + 5), (199_990, 200_000)):
+        assert np.array_equal(poses_joint_major(spec, a, z), every[:, a:z]), (a, z)
+    assert np.array_equal(poses(spec, 199_990, 200_000), every[:, 199_990:].T)
+    wrong = (lo + width * np.random.default_rng([spec.seed, 2]).random((10, arm.nq))).T
+    assert not np.array_equal(poses_joint_major(spec, 65_536, 65_546), wrong)
