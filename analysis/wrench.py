@@ -20,6 +20,8 @@ Using the twist form on a wrench loses the moment (p - c) x f (see NOTES_S_matri
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,6 +44,8 @@ __all__ = [
 
 
 def _vec3(value, name: str) -> tuple[float, float, float]:
+    if type(value) is tuple and len(value) == 3 and all(type(x) is float and math.isfinite(x) for x in value):
+        return value  # already three finite floats: what the checks below return for it
     a = np.asarray(value, float)
     if a.shape != (3,):
         raise ValueError(f"{name}: expected 3 components, got shape {a.shape}")

@@ -180,13 +180,21 @@ class ArmModel:
         """
         from eqcheck.models.transforms import quat_to_mat
 
+        found = self.__dict__.setdefault("_located", {}).get(name)  # kept per arm (its fields are frozen)
+        if found is not None:
+            return found[0], found[1].copy(), found[2].copy()
         for i, b in enumerate(self.bodies):
             if b.name == name:
-                return i, np.zeros(3), np.eye(3)
-        for i, b in enumerate(self.bodies):
-            for p in b.parts:
-                if p.name == name:
-                    return i, np.asarray(p.pos, float), quat_to_mat(p.quat)
+                found = (i, np.zeros(3), np.eye(3))
+                break
+        else:
+            for i, b in enumerate(self.bodies):
+                for p in b.parts:
+                    if p.name == name and found is None:
+                        found = (i, np.asarray(p.pos, float), quat_to_mat(p.quat))
+        if found is not None:
+            self.__dict__["_located"][name] = found
+            return found[0], found[1].copy(), found[2].copy()
         known = [b.name for b in self.bodies] + [p.name for b in self.bodies for p in b.parts]
         raise ValueError(f"unknown body or part {name!r}; known: {sorted(set(known))}")
 

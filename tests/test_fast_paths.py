@@ -10,7 +10,8 @@ the same, and never a laxer verdict.
 * `sim.verdict.implied_torque_error` against its definition (non-finite drift, large drift);
 * `sim.verdict.judge_batch` (a batch's runs reduced at once) against `judge` run by run;
 * the run table's largest drift per joint (`report.tables.horizon_peaks`, joint by joint) against the window;
-* the arm's derived views, kept per arm (`models.arm.ArmModel.joints`, ...), against their definitions;
+* the arm's derived views and `locate`, kept per arm (`models.arm.ArmModel`), against their definitions; `_vec3`'s
+  shortcut for three finite floats against the checked conversion;
 * the check in pipelined batches (`sim.check.PIPELINE_CASES`) against one batch;
 * the scenario reader's shortcuts (one parse per file's bytes, numbers checked inline) against the slow path.
 """
@@ -343,3 +344,42 @@ def test_arm_views_are_kept_per_arm():
     short = dataclasses.replace(arm, bodies=arm.bodies[:-1])
     assert short.nq == sum(len(b.joints) for b in arm.bodies[:-1]) < arm.nq
     assert short.joint_names == arm.joint_names[: short.nq] and short == dataclasses.replace(arm, bodies=arm.bodies[:-1])
+
+
+def test_vec3_shortcut_is_the_checked_conversion():
+    """`analysis.wrench._vec3` returns a tuple of three finite floats as it is: what the checked conversion gives
+    (bit for bit, -0.0 kept); anything else takes the checks (negative controls: NaN, inf, two components, ints,
+    numpy scalars and arrays)."""
+    from eqcheck.analysis.wrench import _vec3
+
+    for v in [(0.0, -0.0, 1.5), (1e-308, -1e308, 3.0), (0.1, 0.2, 0.3)]:
+        got = _vec3(v, "x")
+        assert got is v and [math.copysign(1, a) for a in got] == [math.copysign(1, a) for a in map(float, np.array(v))]
+    for bad in [(0.0, float("nan"), 1.0), (float("inf"), 0.0, 0.0), (1.0, 2.0)]:
+        with pytest.raises(ValueError):
+            _vec3(bad, "x")
+    for other, want in [((1, 2, 3), (1.0, 2.0, 3.0)), (np.array([1.0, 2.0, 3.0]), (1.0, 2.0, 3.0)),
+                        ((np.float64(0.5), 1.0, 2.0), (0.5, 1.0, 2.0)), ([0.0, 1.0, 2.0], (0.0, 1.0, 2.0))]:
+        got = _vec3(other, "x")
+        assert got == want and all(type(a) is float for a in got)
+
+
+def test_locate_kept_per_arm():
+    """ArmModel.locate keeps what it found per name: the same body index, position and rotation as a fresh arm's
+    search, as copies (changing one does not change the next answer); an unknown name still raises."""
+    from eqcheck.models.scenario import load_scenario
+    import eqcheck.sim.check as check
+
+    sc = load_scenario(check.default_scenarios()[0])
+    arm = sc.arm(sc.cases[0])
+    names = [b.name for b in arm.bodies] + [p.name for b in arm.bodies for p in b.parts]
+    assert any(p.parts for p in arm.bodies), "the shipped arm has CAD parts"
+    fresh = load_scenario(check.default_scenarios()[0]).arm(sc.cases[0])
+    for name in names:
+        first = arm.locate(name)
+        first[1][:] = 99.0
+        first[2][:] = 99.0
+        again, other = arm.locate(name), type(fresh)(**{f: getattr(fresh, f) for f in fresh.__dataclass_fields__}).locate(name)
+        assert again[0] == other[0] and np.array_equal(again[1], other[1]) and np.array_equal(again[2], other[2])
+    with pytest.raises(ValueError, match="unknown body or part"):
+        arm.locate("no-such-part")
