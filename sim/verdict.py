@@ -36,6 +36,7 @@ __all__ = ["PASS", "FAIL", "UNDECIDED", "Verdict", "judge", "judge_batch", "hori
            "NONLINEAR", "LINEAR_WARN", "LINEAR_LIMIT", "USEFUL_SHARE", "implied_torque_error"]
 
 PASS, FAIL, UNDECIDED = "pass", "fail", "undecided"
+SCALE_FLOOR = 1e-9  # a joint whose torque scale is below this share of the largest is one nothing acts on
 USEFUL_SHARE = 0.1  # a horizon that cannot catch an error of this share of the torque scale resolves nothing useful
 LINEAR_DRIFT = 1e-3  # rad | m: the implied error is fitted while |drift| stays below this
 # NONLINEAR (`analysis.resolution`, measured): the linear model's error is NONLINEAR x the drift amplitude
@@ -224,27 +225,44 @@ def _decide(*, time, response, horizon, tolerance, tau_scale, linear_size, resid
     diverged = max_drift == math.inf  # some state within the horizon is not finite
     if diverged and represented:
         fails.append("the simulation diverged (non-finite state)")
+    undecided, advice, warnings = [], [], []
     if max_drift > tolerance:
         j = int(np.argmax(peak))
         name = joint_names[j] if joint_names is not None else f"joint #{j}"
         unit = f" {joint_units[j]}" if joint_units is not None else ""
+        # also when the integrator does not represent the dynamics: the horizon comes from its own discrete
+        # propagator, within which round-off cannot have drifted that far (the t = 0 residual shows the error)
         fails.append(f"drift {max_drift:.3g}{unit} exceeds tolerance {tolerance:.3g}{unit} (largest at {name})")
-    undecided, advice, warnings = [], [], []
     if not represented:
         undecided.append(fid.text)
         advice.append(f"use a timestep of at most {0.5 * fid.max_timestep:.3g} s "
                       f"(the integrator represents every mode below {fid.max_timestep:.3g} s)")
-    if last < min(MIN_STEPS, nt - 1):
-        undecided.append(f"horizon too short to judge ({horizon.seconds:.3g} s, {last} steps): the pose amplifies "
-                         "round-off too fast")
-        advice.append(_horizon_advice(response, tolerance))
+    if last < MIN_STEPS:  # also a run shorter than MIN_STEPS steps: it cannot resolve anything
+        short = "the run is" if last >= nt - 1 else "the pose amplifies round-off too fast"
+        undecided.append(f"horizon too short to judge ({horizon.seconds:.3g} s, {last} steps, fewer than "
+                         f"{MIN_STEPS}): {short}" + (" that short" if last >= nt - 1 else ""))
+        advice.append("use a longer duration (at least a few hundred steps)" if last >= nt - 1
+                      else _horizon_advice(response, tolerance))
     else:
-        scale = float(np.linalg.norm(tau_scale)) if tau_scale is not None and len(tau_scale) else 0.0
+        ts = np.asarray(tau_scale if tau_scale is not None else (), float)
+        scale = float(np.linalg.norm(ts)) if ts.size else 0.0
         if scale > 0 and horizon.resolution_worst > USEFUL_SHARE * scale:
             undecided.append(f"the judged horizon ({horizon.seconds:.3g} s) resolves only torque errors above "
                              f"{horizon.resolution_worst:.3g} (worst direction), more than {USEFUL_SHARE:g} x the "
                              f"torque scale {scale:.3g}")
             advice.append(_horizon_advice(response, tolerance))
+        elif scale > 0:  # per joint: a joint whose own torque terms are small must be resolved too
+            res = np.asarray(horizon.resolution, float)
+            acting = ts > SCALE_FLOOR * float(ts.max())  # a joint nothing acts on (scale 0) has no share to resolve
+            blind = np.flatnonzero(acting & (res > USEFUL_SHARE * ts))
+            if blind.size:
+                j = int(blind[np.argmax(res[blind] / ts[blind])])
+                name = joint_names[j] if joint_names is not None else f"joint #{j}"
+                unit = {"rad": " N m", "m": " N"}.get(joint_units[j], "") if joint_units is not None else ""
+                undecided.append(f"the judged horizon ({horizon.seconds:.3g} s) resolves on {name} only torque "
+                                 f"errors above {res[j]:.3g}{unit}, more than {USEFUL_SHARE:g} x its torque scale "
+                                 f"{ts[j]:.3g}{unit}")
+                advice.append(_horizon_advice(response, tolerance))
     size = tolerance if linear_size is None else linear_size
     nonlinear = NONLINEAR * size  # relative uncertainty of the resolution from the model's nonlinearity
     fine = tolerance * LINEAR_WARN / max(nonlinear, 1e-300)

@@ -164,6 +164,53 @@ def test_3_undecided_when_the_horizon_is_too_short_and_when_the_tolerance_is_too
             assert any("tolerance of at most" in a for a in v.advice)
 
 
+@pytest.mark.parametrize("nstep", [1, 3, 9])
+def test_3_a_run_shorter_than_min_steps_is_undecided_even_for_a_wrong_claim(tmp_path, nstep):
+    """A run of fewer than MIN_STEPS steps resolves nothing: undecided (analytic and a claim 1e-5 off), never a
+    pass; it used to be exempt from the rule (``last < min(MIN_STEPS, nt - 1)``). Negative control: the same
+    case over 2 s passes and the claim fails."""
+    body = STABLE.replace("duration = 20.0", f"duration = {nstep * 0.001}").replace("timestep = 0.5",
+                                                                                  "timestep = 0.001")
+    (it,) = items_of(tmp_path, body)
+    claim = dataclasses.replace(it.case, tau_claimed=tuple((1 + 1e-5) * it.tau_eq))  # drifts less than the tolerance
+    r = run_prepared([dataclasses.replace(it, case=claim)])[0]
+    assert r.claimed.verdict.max_drift <= it.case.tolerance
+    for v in (r.analytic.verdict, r.claimed.verdict):
+        assert v.verdict == "undecided", v
+        assert any("horizon too short" in x and "fewer than 10" in x for x in v.reasons), v.reasons
+        assert any("longer duration" in a for a in v.advice)
+    (ok,) = items_of(tmp_path, body.replace(f"duration = {nstep * 0.001}", "duration = 2.0"))
+    r = run_prepared([dataclasses.replace(ok, case=dataclasses.replace(ok.case, tau_claimed=tuple((1 + 1e-5) * ok.tau_eq)))])[0]
+    assert r.passed and r.claimed.verdict.verdict == "fail"
+
+
+def test_3_a_joint_whose_own_torque_the_horizon_cannot_resolve_makes_the_case_undecided(tmp_path):
+    """Per joint: a horizon whose resolution on joint j exceeds a tenth of that joint's torque scale resolves
+    nothing useful there, even when the worst-direction figure is small against the norm of all the scales.
+    The same run judged with joint 2's scale at 5, 20 and 0 (nothing acts on it) resolutions: undecided naming
+    joint2, pass, pass (negative controls)."""
+    from eqcheck.sim.check import _responses
+    from eqcheck.sim.verdict import judge
+
+    (it,) = items_of(tmp_path, UPRIGHT.replace("q = [90, 0]", "q = [30, -60]").replace("duration = 5.0",
+                                                                                     "duration = 1.0"))
+    r = one(it)
+    assert r.passed
+    resp, hz = _responses([it])
+    res = np.asarray(hz[0].resolution)
+
+    def judged(scale2):
+        return judge(time=r.analytic.time, drift=r.analytic.drift, response=resp[0], horizon=hz[0],
+                     tolerance=it.case.tolerance, tau_scale=[1e6 * res[0], scale2], linear_size=it.case.tolerance,
+                     residual=r.analytic.verdict.residual, residual_floor=it.tau_floor, joint_names=("joint1", "joint2"),
+                     joint_units=["rad", "rad"])
+
+    v = judged(5 * res[1])
+    assert v.verdict == "undecided" and any("on joint2 only torque errors above" in x for x in v.reasons), v.reasons
+    assert judged(20 * res[1]).verdict == "pass"
+    assert judged(0.0).verdict == "pass"
+
+
 def test_3_text_shows_undecided_and_exit_status_is_1(tmp_path):
     (tmp_path / "rr.toml").write_text(FREE)
     path = tmp_path / "sc.toml"
