@@ -101,14 +101,16 @@ def residual_text(residual, floor, *, units="N m", joint_names=None) -> str:
     if not np.all(np.isfinite(r)):
         return "residual not finite"
     unit = (lambda j: units) if isinstance(units, str) else (lambda j: units[j])
-    big = int(np.argmax(np.abs(r)))
-    if np.all(np.abs(r) <= f):
-        jf = int(np.argmax(f))
-        return (f"residual {abs(float(r[big])):.1e} {unit(big)} within the round-off floor {float(f[jf]):.1e} "
-                f"{unit(jf)}: the torques match MuJoCo's equilibrium to round-off")
-    j = int(np.argmax(np.abs(r) - f))
+    if np.all(np.abs(r) <= f):  # the largest residual and floor; of one joint (closest to its floor) if units differ
+        if isinstance(units, str) or len(set(units)) == 1:
+            a, b = int(np.argmax(np.abs(r))), int(np.argmax(f))
+        else:
+            a = b = int(np.argmax(np.abs(r) / np.maximum(f, 1e-300)))
+        return (f"residual {abs(float(r[a])):.1e} {unit(a)} within the round-off floor {float(f[b]):.1e} "
+                f"{unit(b)}: the torques match MuJoCo's equilibrium to round-off")
+    j = int(np.argmax(np.abs(r) - f))  # the joint furthest above its floor: its residual and floor are quoted
     name = f"joint {joint_names[j]}" if joint_names is not None else f"joint #{j}"
-    return (f"residual {abs(float(r[big])):.3g} {unit(big)} above the round-off floor {float(f[j]):.1e} {unit(j)} "
+    return (f"residual {abs(float(r[j])):.3g} {unit(j)} above the round-off floor {float(f[j]):.1e} {unit(j)} "
             f"({name}): the applied torques differ from MuJoCo's equilibrium torque by about the residual")
 
 

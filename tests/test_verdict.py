@@ -413,9 +413,12 @@ def test_residual_text_names_the_joint_in_the_units_given():
     from eqcheck.sim.verdict import residual_text
 
     within = residual_text([1e-17, 2e-3], [1e-16, 1e-1], units=["N", "N*mm"], joint_names=["slide", "elbow"])
-    assert within.startswith("residual 2.0e-03 N*mm within the round-off floor 1.0e-01 N*mm")
+    # units differ: one joint's residual and floor (the one closest to its floor), never N beside N*mm
+    assert within.startswith("residual 1.0e-17 N within the round-off floor 1.0e-16 N:"), within
+    same = residual_text([1e-17, 2e-3], [1e-16, 1e-1], units=["N*mm", "N*mm"])
+    assert same.startswith("residual 2.0e-03 N*mm within the round-off floor 1.0e-01 N*mm"), same
     above = residual_text([1e-3, 2e-3], [1e-16, 1e-1], units=["N", "N*mm"], joint_names=["slide", "elbow"])
-    assert "above the round-off floor 1.0e-16 N (joint slide)" in above  # negative control: the joint beyond it
+    assert above.startswith("residual 0.001 N above the round-off floor 1.0e-16 N (joint slide)"), above
     assert "(joint #0)" in residual_text([1e-3, 0.0], [1e-16, 1.0])
 
 
