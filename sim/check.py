@@ -49,8 +49,10 @@ PIPELINE_CASES = 64  # cases per rollout batch: a batch is judged while the next
 @dataclass(frozen=True)
 class Saturation:
     """A joint effort its motor cannot give: ``tau`` (N m | N) at the joint needs ``motor`` at the motor
-    (control x gain, N m | N), beyond ``limit`` (lo, hi) at the motor: the rating (``what`` 'rating',
-    the control range) or the actuator's force range ('force limit'). ``str()`` is the SI message."""
+    (control x gain, N m | N), beyond ``limit`` (lo, hi): the rating (``what`` 'rating', the control
+    range) or the actuator's force range ('force limit'), both at the motor, or the joint's range of the
+    total actuator force on it ('joint force limit', MJCF ``actuatorfrcrange``), at the joint.
+    ``str()`` is the SI message."""
 
     joint: str
     prismatic: bool
@@ -65,6 +67,9 @@ class Saturation:
         if self.what == "rating":
             return (f"saturated: joint {self.joint} needs {self.tau / f:.6g} {u} ({self.motor / f:.6g} {u} at the "
                     f"motor), motor rating {self.limit[0] / f:.6g}..{self.limit[1] / f:.6g} {u}")
+        if self.what == "joint force limit":
+            return (f"saturated: joint {self.joint} needs {self.tau / f:.6g} {u}, the joint's actuator force limit "
+                    f"(actuatorfrcrange) {self.limit[0] / f:.6g}..{self.limit[1] / f:.6g} {u}")
         return (f"saturated: joint {self.joint} needs {self.motor / f:.6g} {u} at the motor, actuator force limit "
                 f"{self.limit[0] / f:.6g}..{self.limit[1] / f:.6g} {u}")
 
@@ -412,6 +417,10 @@ def controls_for(cm: CheckModel, tau: np.ndarray) -> tuple[np.ndarray, list[Satu
         if flim is not None and not (flim[0] <= ctrl[a] * gain <= flim[1]):
             saturated.append(Saturation(names[j], prismatic[j], float(tau[j]), float(ctrl[a] * gain),
                                         (float(flim[0]), float(flim[1])), "force limit"))
+        jlim = cm.joint_limit[j] if cm.joint_limit else None
+        if jlim is not None and not (jlim[0] <= tau[j] <= jlim[1]):
+            saturated.append(Saturation(names[j], prismatic[j], float(tau[j]), float(ctrl[a] * gain),
+                                        (float(jlim[0]), float(jlim[1])), "joint force limit"))
     return ctrl, saturated
 
 
@@ -823,7 +832,9 @@ def joint_effort(cm: CheckModel, ctrl: np.ndarray) -> np.ndarray:
     """Actuator effort at each joint (nq,), N m or N, for constant control of the driving motors.
 
     A motor's force does not depend on the state: gain x ctrl (clamped to
-    ``ctrlrange`` as MuJoCo does), clamped to ``forcerange``, times the gear.
+    ``ctrlrange`` as MuJoCo does), clamped to ``forcerange``, times the gear,
+    clamped to the joint's ``actuatorfrcrange`` (the driver is the only actuator
+    on the joint that pushes: `sim.model.prepare` switches the others off).
     """
     m = cm.model
     out = np.zeros(len(cm.drive))
@@ -835,6 +846,8 @@ def joint_effort(cm: CheckModel, ctrl: np.ndarray) -> np.ndarray:
         if cm.force_limit[j] is not None:
             f = min(max(f, cm.force_limit[j][0]), cm.force_limit[j][1])
         out[j] = m.actuator_gear[a, 0] * f
+        if cm.joint_limit and cm.joint_limit[j] is not None:
+            out[j] = min(max(out[j], cm.joint_limit[j][0]), cm.joint_limit[j][1])
     return out
 
 

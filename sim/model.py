@@ -9,8 +9,10 @@ damper flag set MuJoCo skips every passive force, fluid forces included), and th
 fluid's density, viscosity and wind are also set to zero in the check's model, so
 that no fluid force acts whatever a later MuJoCo gates by those flags; actuators that are not pure torque motors
 (position servos, filters) are turned into motors so that the control is the
-joint effort itself; joints without a motor get one. Clamping of the control is
-left to MuJoCo, and a torque beyond the rating is reported as saturation.
+joint effort itself; joints without a motor get one. Clamping of the control, of
+the actuator's force (``forcerange``) and of the joint's total actuator force
+(``actuatorfrcrange``) is left to MuJoCo, and a torque beyond any of them is
+reported as saturation.
 """
 
 from __future__ import annotations
@@ -143,7 +145,11 @@ class CheckModel:
     ``drive[j]`` is the actuator index that drives joint j (arm order) and
     ``scale[j]`` the joint effort per unit control (gear x gain), so
     ``ctrl[drive[j]] = tau[j] / scale[j]``. ``ctrl_limit[j]`` is (lo, hi) of
-    that actuator's control, or None when unlimited. ``names`` maps arm joints,
+    that actuator's control, or None when unlimited; ``force_limit[j]`` (lo, hi)
+    of its force (``forcerange``, N m | N at the actuator), or None;
+    ``joint_limit[j]`` (lo, hi) of the total actuator effort on joint j (the
+    joint's ``actuatorfrcrange``, N m | N at the joint, which MuJoCo clamps the sum
+    of the actuators' forces on the joint to), or None. ``names`` maps arm joints,
     dofs and bodies to MuJoCo's (built once per model, by name).
     """
 
@@ -156,6 +162,7 @@ class CheckModel:
     source: str
     names: NameMap
     switched_off: tuple[tuple[str, str], ...] = ()  # (short label, its note) of what could hold the arm, now off
+    joint_limit: tuple[tuple[float, float] | None, ...] = ()  # per arm joint: its actuatorfrcrange, or None
 
 
 def _spec_for(path: Path | None, arm: ArmModel) -> mujoco.MjSpec:
@@ -223,15 +230,15 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
     model.opt.density, model.opt.viscosity, model.opt.wind = 0.0, 0.0, np.zeros(3)  # no fluid forces (noted above)
     if np.any(model.jnt_actfrclimited):
         limited = _names(model, mujoco.mjtObj.mjOBJ_JOINT, np.flatnonzero(model.jnt_actfrclimited))
-        notes.append(f"joints {limited} limit their actuators' force (actuatorfrcrange): kept, so a torque beyond "
-                     "it is not applied and the drift shows it")
+        notes.append(f"joints {limited} limit the total actuator force on them (actuatorfrcrange): kept, as MuJoCo "
+                     "clamps it; a torque beyond it is reported as saturated and fails")
     if np.any(model.body_gravcomp != 0):
         names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i) for i in np.flatnonzero(model.body_gravcomp)]
         model.body_gravcomp[:] = 0
         switch_off(f"gravity compensation ({', '.join(map(str, names))})",
                    f"gravity compensation of bodies {names} switched off (it would hold the arm)")
     names = name_map(model, arm)
-    drive, scale, climit, flimit = [], [], [], []
+    drive, scale, climit, flimit, jlimit = [], [], [], [], []
     for jid in names.joint_id:
         aid = next(i for i in range(model.nu)
                    if model.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[i, 0] == jid
@@ -240,8 +247,9 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
         scale.append(float(model.actuator_gear[aid, 0] * model.actuator_gainprm[aid, 0]))
         climit.append(tuple(map(float, model.actuator_ctrlrange[aid])) if model.actuator_ctrllimited[aid] else None)
         flimit.append(tuple(map(float, model.actuator_forcerange[aid])) if model.actuator_forcelimited[aid] else None)
+        jlimit.append(tuple(map(float, model.jnt_actfrcrange[jid])) if model.jnt_actfrclimited[jid] else None)
     return CheckModel(model, tuple(drive), tuple(scale), tuple(climit), tuple(flimit), tuple(notes),
-                      str(path) if path else arm.source, names, tuple(off))
+                      str(path) if path else arm.source, names, tuple(off), tuple(jlimit))
 
 
 def _is_motor(a) -> bool:
