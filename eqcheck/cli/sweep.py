@@ -409,10 +409,11 @@ def _table(res, worst, checks, args, npz, png, over) -> str:
         lines.append(f"BEYOND CAPACITY somewhere in the sweep: {over}")
     if checks:
         lines.append(f"verification of the {len(checks)} worst poses in MuJoCo ({res.method} torques as claimed):")
+        drift_unit = " | ".join(sorted({"m" if k == "prismatic" else "rad" for k in res.joint_kinds}, reverse=True))
         for c in checks:
             verdict = words.verdict(c.held)
             lines.append(f"  {c.name:8s} q = {qfmt(c.q)}, payload {c.payload_mass:g} kg: {verdict}, "
-                         f"max drift {c.max_drift:.3g} ({c.stability})")
+                         f"max drift {c.max_drift:.3g} {drift_unit} ({c.stability})")
             for r in c.reasons:
                 lines.append(f"           {r}")
     else:

@@ -244,7 +244,14 @@ def _sim_cell(v: CaseView) -> str:
         return "not simulated"
     state = v.state or v.passed
     verdict = words.verdict(state) if v.passed else f"**{words.verdict(state)}**"
-    return f"{verdict}: drift {fdrift(v.drift, v.tolerance)} in {fg(v.horizon, 4)} s"
+    unit = f" {_drift_unit(v)}" if math.isfinite(v.drift) else ""
+    return f"{verdict}: drift {fdrift(v.drift, v.tolerance)}{unit} in {fg(v.horizon, 4)} s"
+
+
+def _drift_unit(v: CaseView) -> str:
+    """The SI unit of a largest drift over all joints: rad, m, or 'rad | m' for a mixed arm."""
+    kinds = {"m" if k == "prismatic" else "rad" for k in v.kinds}
+    return " | ".join(sorted(kinds, reverse=True)) or "rad"
 
 
 def _holds_cell(v: CaseView, src: str) -> str:
@@ -271,7 +278,8 @@ def _holds_cell(v: CaseView, src: str) -> str:
     if v.simulated_claim and v.drift_claimed is not None:
         found = words.claim_in_mujoco(v.claimed_passed)
         parts.append(f"applied as stated it {found if v.claimed_passed else f'**{found}**'} (drift "
-                     f"{fdrift(v.drift_claimed, v.tolerance)} in {fg(v.horizon_claimed, 4)} s)")
+                     f"{fdrift(v.drift_claimed, v.tolerance)}"
+                     f"{' ' + _drift_unit(v) if math.isfinite(v.drift_claimed) else ''} in {fg(v.horizon_claimed, 4)} s)")
     elif v.holds_digits is None and v.err is not None:
         parts.append("off by " + ", ".join(fdiff(x) for x in v.err))
     if not v.simulated_claim and not missing:
