@@ -110,7 +110,8 @@ def format_inspect(log, summary: dict) -> str:
             lines.append("                " + _wrap(
                 f"MuJoCo holds each load as a constant xfrc_applied (force at the centre of mass, couple fixed "
                 f"at q0), whose stiffness K_simulated differs from K (the loads following their points) by up "
-                f"to {kp['K_difference']:.3g}; the drift follows K_simulated. With K: {kp['kind']}, growth rate "
+                f"to {kp['K_difference']:.3g} (an entry of dtau/dq, SI: N m/rad between revolute joints, N/m between "
+                f"prismatic ones); the drift follows K_simulated. With K: {kp['kind']}, growth rate "
                 f"{kp['growth_rate']:.4g} 1/s.", 16))
         lines.append("                " + _wrap(st["explanation"], 16))
         for reason in v.get("reasons", []):
