@@ -44,6 +44,7 @@ LOG_FRAME_BYTES = 600  # per logged frame and (1 + nq): the log's messages and t
 AUTO_LOG_FRAMES = 64  # frames per run a --log-every auto log keeps, at most (25 evenly spaced + the head)
 RESPONSE_CHUNK = 256  # cases per batched linear response (`_responses`)
 PIPELINE_CASES = 64  # cases per rollout batch: a batch is judged while the next one is simulated
+PIPELINE_TAIL = 16  # cases of a group's last batch at most: what is judged after the last rollout, on one core
 
 
 @dataclass(frozen=True)
@@ -560,7 +561,7 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
         if it.case.tau_claimed is not None:
             jobs.append((i, "claimed", np.asarray(it.case.tau_claimed, float)))
     # group by model signature and step count so that one rollout takes each group, then split each group into
-    # batches of up to PIPELINE_CASES cases (a case's runs together): one rollout per batch
+    # batches of up to PIPELINE_CASES cases (a case's runs together; `pipeline_sizes`): one rollout per batch
     groups: dict[tuple, dict[int, list[int]]] = {}
     ctrls, sats = [], []
     for k, (i, label, tau) in enumerate(jobs):
@@ -573,8 +574,10 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
     batches = []  # (nstep, timestep, case indices, job indices)
     for (_, nstep, h), by_case in groups.items():
         cases = list(by_case)
-        for a in range(0, len(cases), PIPELINE_CASES):
-            part = cases[a:a + PIPELINE_CASES]
+        a = 0
+        for size in pipeline_sizes(len(cases)):
+            part = cases[a:a + size]
+            a += size
             batches.append((nstep, h, part, [k for i in part for k in by_case[i]]))
     with mujoco_warnings.captured():  # before the rollouts start: the warning handler is global to the process
         residuals = _residuals(items, jobs, ctrls)
@@ -668,6 +671,16 @@ def run_prepared(items: list[_Prepared], *, use_rollout: bool = True, nthread: i
                          "cannot hold a wrong torque")
         results.append(_result(it, stability[i], runs[(i, "analytic")], runs.get((i, "claimed")), notes))
     return results
+
+
+def pipeline_sizes(n: int) -> list[int]:
+    """Batch sizes (summing to n) of a group of n cases: `PIPELINE_CASES` each, and a last one of at least twice
+    `PIPELINE_TAIL` split so that the group ends with `PIPELINE_TAIL` cases (nothing overlaps the judging of the
+    last batch: the others are judged while the next one is simulated)."""
+    sizes = [PIPELINE_CASES] * (n // PIPELINE_CASES) + ([n % PIPELINE_CASES] if n % PIPELINE_CASES else [])
+    if sizes and sizes[-1] >= 2 * PIPELINE_TAIL:
+        sizes[-1:] = [sizes[-1] - PIPELINE_TAIL, PIPELINE_TAIL]
+    return sizes
 
 
 class _Future:

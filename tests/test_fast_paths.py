@@ -12,7 +12,7 @@ the same, and never a laxer verdict.
 * the run table's largest drift per joint (`report.tables.horizon_peaks`, joint by joint) against the window;
 * the arm's derived views and `locate`, kept per arm (`models.arm.ArmModel`), against their definitions; `_vec3`'s
   shortcut for three finite floats against the checked conversion;
-* the check in pipelined batches (`sim.check.PIPELINE_CASES`) against one batch;
+* the check in pipelined batches (`sim.check.PIPELINE_CASES`, a short last one: `pipeline_sizes`) against one batch;
 * the scenario reader's shortcuts (one parse per file's bytes, numbers checked inline) against the slow path.
 """
 
@@ -196,7 +196,9 @@ def test_check_in_batches_equals_one_batch(monkeypatch, tmp_path):
     p.write_text("\n".join(lines) + "\n")
     sc = load_scenario(p)
     one = check.check_scenario(sc)
-    monkeypatch.setattr(check, "PIPELINE_CASES", 2)
+    monkeypatch.setattr(check, "PIPELINE_CASES", 4)
+    monkeypatch.setattr(check, "PIPELINE_TAIL", 1)  # groups of 8 and 3 cases: batches 4, 3, 1 and 2, 1
+    assert check.pipeline_sizes(8) == [4, 3, 1] and check.pipeline_sizes(3) == [2, 1]
     many = check.check_scenario(sc)
     assert [r.to_json() for r in one] == [r.to_json() for r in many]
     for a, b in zip(one, many):
@@ -383,3 +385,19 @@ def test_locate_kept_per_arm():
         assert again[0] == other[0] and np.array_equal(again[1], other[1]) and np.array_equal(again[2], other[2])
     with pytest.raises(ValueError, match="unknown body or part"):
         arm.locate("no-such-part")
+
+
+def test_pipeline_sizes():
+    """Every group is cut into batches of at most PIPELINE_CASES that add up to it, in order; a last batch of at
+    least twice PIPELINE_TAIL is split so that the group ends with PIPELINE_TAIL cases, a smaller one is kept."""
+    from eqcheck.sim.check import PIPELINE_CASES as P, PIPELINE_TAIL as T, pipeline_sizes
+
+    for n in range(0, 3 * P + 5):
+        sizes = pipeline_sizes(n)
+        assert sum(sizes) == n and all(0 < x <= P for x in sizes)
+        rest = n % P or (P if n else 0)
+        if rest >= 2 * T:
+            assert sizes[-1] == T and sizes[-2] == rest - T
+        elif n:
+            assert sizes[-1] == rest
+    assert pipeline_sizes(4 * P) == [P, P, P, P - T, T]
