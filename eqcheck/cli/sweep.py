@@ -246,7 +246,6 @@ def _sweep(args, mapper) -> int:
     from eqcheck.models.mjcf import load_arm
     from eqcheck.cli.progress import Steps
     from eqcheck.models.scenario import model_units, reach_warning
-    from eqcheck.report.plots import plot_map, sweep_size
     from eqcheck.sim.sweep import save_npz, verify
 
     for name, val in (("--samples", args.samples), ("--chunk", args.chunk), ("--threads", args.threads)):
@@ -324,6 +323,8 @@ def _sweep(args, mapper) -> int:
     finally:
         if client is not None:
             client.close()
+    from eqcheck.report.plots import plot_map, sweep_size  # not before the sweep: nothing there needs it
+
     with Steps(2 + bool(args.verify), "sweep: writing", min_total=1) as steps:  # on a terminal only
         steps.step("writing sweep.npz", 0)
         make_output_dir(out_dir)
