@@ -8,8 +8,9 @@ loss, springs and dampers by MuJoCo's disable flags (with both the spring and th
 damper flag set MuJoCo skips every passive force, fluid forces included), and the
 fluid's density, viscosity and wind are also set to zero in the check's model, so
 that no fluid force acts whatever a later MuJoCo gates by those flags; actuators that are not pure torque motors
-(position servos, filters) are turned into motors so that the control is the
-joint effort itself; joints without a motor get one. Clamping of the control, of
+(position and velocity servos, integrators, filters, muscles, plugins such as mujoco.pid) are turned into
+motors so that the control is the joint effort itself, every other actuator (a second one on a joint, one on
+another transmission) is switched off, and joints without a motor get one. Clamping of the control, of
 the actuator's force (``forcerange``) and of the joint's total actuator force
 (``actuatorfrcrange``) is left to MuJoCo, and a torque beyond any of them is
 reported as saturation.
@@ -25,6 +26,7 @@ import mujoco
 import numpy as np
 
 from eqcheck.models.arm import PRISMATIC, REVOLUTE, ArmModel
+from eqcheck.models.errors import InputError
 from eqcheck.models.mjcf import build_spec, model_format, read_mjcf_spec
 
 DISABLED = (
@@ -188,13 +190,17 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
     for a in spec.actuators:
         if a.trntype == mujoco.mjtTrn.mjTRN_JOINT and a.target in joint_names and a.target not in actuated:
             actuated[a.target] = a
+    plugged: list[tuple[mujoco.MjsActuator, str]] = []  # actuators a plugin drove, and the plugin (now removed)
     for a in spec.actuators:
         if a.trntype != mujoco.mjtTrn.mjTRN_JOINT or actuated.get(a.target) is not a:
-            # any other actuator must not push: zero gain and bias
-            a.set_to_motor()
+            # any other actuator must not push: a motor of zero gain (no bias, no activation, no plugin)
+            label, note = _not_the_driver(a, actuated)
+            plugin = _to_torque_motor(a)
             a.gainprm = [0.0] * len(a.gainprm)
-            switch_off(f"actuator {a.name or '(unnamed)'} (drives no joint of the arm)",
-                       f"actuator {a.name or '(unnamed)'} is not the driver of a model joint: switched off")
+            if plugin:
+                plugged.append((a, plugin))
+                note += f" (it was driven by plugin {plugin}, removed)"
+            switch_off(label, note)
     for name in joint_names:
         a = actuated.get(name)
         if a is None:
@@ -204,17 +210,28 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
             notes.append(f"joint {name} has no actuator: added an unrated motor eqcheck_{name}")
             actuated[name] = a
         elif not _is_motor(a):
-            gear = a.gear[0]
             kind = _servo_kind(a)
-            a.set_to_motor()
-            a.gear = [gear, 0, 0, 0, 0, 0]
+            plugin = _to_torque_motor(a)
             a.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+            why = (f"driven by plugin {plugin}, removed for the check: its feedback would hold a wrong torque"
+                   if plugin else "not a torque motor: its feedback would hold a wrong torque")
+            if plugin:
+                plugged.append((a, plugin))
             switch_off(f"{kind} actuator {a.name or name} (run as a torque motor)",
-                       f"actuator {a.name or name} (not a torque motor: its feedback would hold a wrong torque) "
-                       "runs as an unrated torque motor for the check")
+                       f"actuator {a.name or name} ({why}) runs as an unrated torque motor for the check")
+    _remove_plugins(spec, plugged)
+    if path is not None and spec.option.timestep != timestep and _states_timestep(path, spec):
+        notes.append(f"the model's timestep {spec.option.timestep:g} s (<option timestep>) is replaced by the "
+                     f"check's {timestep:g} s (set it with the scenario's [check] timestep or --timestep)")
     with warnings.catch_warnings(record=True) as said:  # the Python bindings turn compiler warnings into these
         warnings.simplefilter("always")
-        model = spec.compile()
+        try:
+            model = spec.compile()
+        except ValueError as e:  # what the conversions above could not make compilable: one line, bad input
+            what = "; ".join(f"actuator {a.name} was driven by plugin {p}" for a, p in plugged)
+            raise InputError(str(path) if path else arm.source, "",
+                             f"MuJoCo cannot compile the check's model{f' ({what})' if what else ''}: "
+                             f"{' '.join(str(e).split())}") from None
     for w in dict.fromkeys(str(w.message) for w in said):
         notes.append(f"MuJoCo warned while compiling the model, i.e. at its zero pose q = 0, not the case's: {w}")
     model.opt.timestep = timestep
@@ -252,13 +269,78 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
                       str(path) if path else arm.source, names, tuple(off), tuple(jlimit))
 
 
+def _states_timestep(path: Path, spec: mujoco.MjSpec) -> bool:
+    """Whether the MJCF file ``path`` (read into ``spec``) sets its own timestep: one other than MuJoCo's
+    default, or an ``<option timestep>`` in the file itself (a CAD or URDF file has none)."""
+    if model_format(path) != "mjcf":
+        return False
+    if spec.option.timestep != mujoco.MjSpec().option.timestep:
+        return True
+    import xml.etree.ElementTree as ET
+
+    try:
+        return any(el.tag == "option" and "timestep" in el.attrib for _, el in ET.iterparse(str(path)))
+    except (ET.ParseError, OSError):  # MuJoCo read it: say nothing more
+        return False
+
+
 def _is_motor(a) -> bool:
     return (a.dyntype == mujoco.mjtDyn.mjDYN_NONE and a.gaintype == mujoco.mjtGain.mjGAIN_FIXED
-            and a.biastype == mujoco.mjtBias.mjBIAS_NONE and a.gainprm[0] != 0)
+            and a.biastype == mujoco.mjtBias.mjBIAS_NONE and a.gainprm[0] != 0 and not a.plugin.active)
+
+
+def _to_torque_motor(a: mujoco.MjsActuator) -> str | None:
+    """Make actuator ``a`` a plain torque motor of its own gear, in place: no dynamics, gain 1, no bias, no
+    activation state (MuJoCo refuses an ``actrange`` without dynamics) and no plugin. Returns the name of
+    the plugin that drove it (its instance is still in the spec: `_remove_plugins`), or None."""
+    plugin = (a.plugin.plugin_name or a.plugin.name or "(unnamed)") if a.plugin.active else None
+    gear = float(a.gear[0])
+    a.set_to_motor()
+    a.gear = [gear, 0, 0, 0, 0, 0]
+    a.actlimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    a.actrange = [0.0, 0.0]
+    a.actdim = -1  # MuJoCo's default: the dynamics' own (none)
+    a.actearly = False
+    a.plugin.active = False
+    return plugin
+
+
+def _remove_plugins(spec: mujoco.MjSpec, plugged) -> None:
+    """Delete from ``spec`` the plugin instances of the actuators `_to_torque_motor` took them from (an
+    instance left without its actuator fails MuJoCo's compile): an instance named in ``<extension>`` is
+    referenced by name, an inline ``<plugin>`` of the actuator is the instance itself (the same id)."""
+    if not plugged:
+        return
+    names = {a.plugin.name for a, _ in plugged if a.plugin.name}
+    ids = {a.plugin.id for a, _ in plugged if not a.plugin.name}
+    for p in [p for p in spec.plugins if (p.name and p.name in names) or (not p.name and p.id in ids)]:
+        spec.delete(p)
+
+
+def _not_the_driver(a: mujoco.MjsActuator, drivers: dict[str, mujoco.MjsActuator]) -> tuple[str, str]:
+    """(short label, note) of an actuator that is not its joint's driver, saying what it acts on."""
+    name = a.name or "(unnamed)"
+    if a.trntype in (mujoco.mjtTrn.mjTRN_JOINT, mujoco.mjtTrn.mjTRN_JOINTINPARENT) and a.target in drivers:
+        driver = drivers[a.target].name or "(unnamed)"
+        return (f"actuator {name} (second actuator on joint {a.target})",
+                f"actuator {name} is a second actuator on joint {a.target} (driven by {driver}): switched off "
+                "for the check")
+    trn = {mujoco.mjtTrn.mjTRN_TENDON: "tendon", mujoco.mjtTrn.mjTRN_SITE: "site",
+           mujoco.mjtTrn.mjTRN_BODY: "body", mujoco.mjtTrn.mjTRN_SLIDERCRANK: "slider-crank"}.get(a.trntype, "joint")
+    return (f"actuator {name} (drives no joint of the arm)",
+            f"actuator {name} acts on {trn} {a.target or '(none)'}, not on a joint of the arm: switched off "
+            "for the check")
 
 
 def _servo_kind(a) -> str:
-    """What an actuator that is not a plain torque motor is: 'position', 'velocity', 'filtered' or 'non-motor'."""
+    """What an actuator that is not a plain torque motor is: 'plugin <name>', 'position', 'velocity',
+    'integrator', 'filtered', 'muscle' or 'non-motor'."""
+    if a.plugin.active:
+        return f"plugin {a.plugin.plugin_name or a.plugin.name}"
+    if a.dyntype == mujoco.mjtDyn.mjDYN_INTEGRATOR:
+        return "integrator"
+    if a.dyntype == mujoco.mjtDyn.mjDYN_MUSCLE or a.gaintype == mujoco.mjtGain.mjGAIN_MUSCLE:
+        return "muscle"
     if a.dyntype != mujoco.mjtDyn.mjDYN_NONE:
         return "filtered"
     if a.biastype == mujoco.mjtBias.mjBIAS_AFFINE and a.biasprm[1] != 0:

@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from eqcheck.models.mjcf import load_arm
 from eqcheck.models.scenario import load_scenario
 from eqcheck.sim.check import controls_for, joint_effort, prepare_cases, run_prepared
 from eqcheck.sim.model import prepare
@@ -111,3 +112,123 @@ def test_joint_effort_equals_mujoco_with_the_joint_range(tmp_path):
             d.ctrl[:] = ctrl
             mujoco.mj_forward(cm.model, d)
             np.testing.assert_allclose(joint_effort(cm, ctrl), d.qfrc_actuator, rtol=1e-14)
+
+
+# -- actuators that are not torque motors run as motors: plugins (A5), activation state (C1) --------------
+
+PID_INSTANCE = ('<extension><plugin plugin="mujoco.pid"><instance name="pid1"><config key="kp" value="500"/>'
+                '</instance></plugin></extension>',
+                '<plugin name="m1" joint="j1" plugin="mujoco.pid" instance="pid1"/>')
+PID_INLINE = ('<extension><plugin plugin="mujoco.pid"/></extension>',
+              '<plugin name="m1" joint="j1" plugin="mujoco.pid" actdim="1"><config key="kp" value="500"/>'
+              '<config key="ki" value="40"/></plugin>')
+
+
+def held(xml: Path, ctrl: float, seconds: float = 0.5) -> float:
+    """The largest |q - Q| of the rod as the file says (nothing switched off) under constant ``ctrl``, rad."""
+    m = mujoco.MjModel.from_xml_path(str(xml))
+    d = mujoco.MjData(m)
+    d.qpos[0] = Q
+    d.ctrl[:] = ctrl
+    drift = 0.0
+    for _ in range(int(seconds / m.opt.timestep)):
+        mujoco.mj_step(m, d)
+        drift = max(drift, abs(d.qpos[0] - Q))
+    return drift
+
+
+@pytest.mark.parametrize("extension, actuator", [PID_INSTANCE, PID_INLINE], ids=["instance", "inline"])
+def test_plugin_actuator_runs_as_a_torque_motor(tmp_path, extension, actuator):
+    """A PID plugin reads the control as a setpoint: as written, the exact torque as control moves the rod (the
+    control); in the check the plugin is removed, tau_eq holds and a 1 % wrong claim fails by its drift."""
+    s = rod(tmp_path, actuator, extension=extension)
+    assert held(tmp_path / "m.xml", TAU) > 0.1, "control: the PID plugin does not apply the control as a torque"
+    r = check(s, claimed=[1.01 * TAU])
+    assert r.passed, r.analytic.verdict.reasons
+    assert not r.claimed.passed and r.claimed.verdict.max_drift > r.case.tolerance
+    label, note = r.switched_off[0]
+    assert label == "plugin mujoco.pid actuator m1 (run as a torque motor)"
+    assert "driven by plugin mujoco.pid" in note and "torque motor" in note
+    cm = prepare(load_arm(tmp_path / "m.xml"), path=tmp_path / "m.xml")
+    assert cm.model.nplugin == 0 and cm.model.na == 0 and list(cm.model.actuator_plugin) == [-1]
+
+
+def test_a_plugin_the_check_cannot_remove_is_one_line(tmp_path, monkeypatch, capsys):
+    """If MuJoCo cannot compile the model once the plugin is off, the check refuses it naming the actuator and
+    the plugin (exit 2), never runs it as written."""
+    import eqcheck.sim.model as sim_model
+    from eqcheck.cli.main import main
+
+    s = rod(tmp_path, PID_INSTANCE[1], extension=PID_INSTANCE[0])
+    monkeypatch.setattr(sim_model, "_remove_plugins", lambda spec, plugged: None)
+    assert main(["run", str(s), "--no-log"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "actuator m1 was driven by plugin mujoco.pid" in err, err
+
+
+@pytest.mark.parametrize("actuators, label", [
+    ('<intvelocity name="m1" joint="j1" kp="300" actrange="-3 3"/>', "integrator actuator m1 (run as a torque motor)"),
+    ('<general name="m1" joint="j1" dyntype="filter" dynprm="0.05" actlimited="true" actrange="-5 5" actearly="true"/>',
+     "filtered actuator m1 (run as a torque motor)"),
+    ('<motor name="m1" joint="j1"/><intvelocity name="m2" joint="j1" kp="300" actrange="-3 3"/>',
+     "actuator m2 (second actuator on joint j1)"),
+])
+def test_actuators_with_activation_state_run_as_motors(tmp_path, capsys, actuators, label):
+    """An activation range (actrange) without dynamics fails MuJoCo's compile: converting an integrating or
+    filtered actuator to a motor clears it. tau_eq holds, a 1 % wrong claim fails, and `torques` works."""
+    from eqcheck.cli.main import main
+
+    s = rod(tmp_path, actuators)
+    r = check(s, claimed=[1.01 * TAU])
+    assert r.passed and not r.claimed.passed and r.claimed.verdict.max_drift > r.case.tolerance
+    assert label in [lab for lab, _ in r.switched_off]
+    assert prepare(load_arm(tmp_path / "m.xml"), path=tmp_path / "m.xml").model.na == 0
+    assert main(["torques", str(s)]) == 0
+    capsys.readouterr()
+
+
+# -- a second actuator on a driven joint is named as such (B2) ------------------------------------------
+
+
+@pytest.mark.parametrize("second", ['<position name="x" joint="j1" kp="500"/>', '<velocity name="x" joint="j1" kv="100"/>',
+                                    '<damper name="x" joint="j1" kv="100" ctrlrange="0 1"/>',
+                                    '<motor name="x" joint="j1" gear="2"/>'])
+def test_second_actuator_on_a_driven_joint_is_named_so(tmp_path, second):
+    r = check(rod(tmp_path, '<motor name="m1" joint="j1"/>' + second), claimed=[1.01 * TAU])
+    assert r.passed and not r.claimed.passed and r.claimed.verdict.max_drift > r.case.tolerance
+    assert r.switched_off == (("actuator x (second actuator on joint j1)",
+                               "actuator x is a second actuator on joint j1 (driven by m1): switched off for the check"),)
+    assert not [n for n in r.notes if "drives no joint" in n or "not the driver" in n]
+
+
+def test_an_actuator_on_a_site_says_what_it_acts_on(tmp_path):
+    xml = ROD.format(kind="hinge", axis="0 1 0", joint="", extension="", actuators=
+                     '<motor name="m1" joint="j1"/><motor name="s1" site="tip" gear="0 0 0 0 1 0"/>')
+    (tmp_path / "m.xml").write_text(xml.replace('<inertial', '<site name="tip" pos="0 0 -0.5"/><inertial'))
+    (tmp_path / "s.toml").write_text(f'model = "m.xml"\n[[case]]\nname = "c"\nq = [{Q}]\n')
+    r = check(tmp_path / "s.toml", claimed=[1.01 * TAU])
+    assert r.passed and not r.claimed.passed
+    assert r.switched_off == (("actuator s1 (drives no joint of the arm)",
+                               "actuator s1 acts on site tip, not on a joint of the arm: switched off for the check"),)
+    # the negative control: one actuator, nothing switched off
+    assert check(rod(tmp_path, '<motor name="m1" joint="j1"/>')).switched_off == ()
+
+
+# -- the model's own timestep is replaced with a note (B8) ----------------------------------------------
+
+
+@pytest.mark.parametrize("option, override, noted", [
+    ('<option timestep="0.005"/>', None, "the model's timestep 0.005 s (<option timestep>) is replaced by the "
+                                         "check's 0.001 s (set it with the scenario's [check] timestep or --timestep)"),
+    ('<option timestep="0.002"/>', None, "the model's timestep 0.002 s"),  # MuJoCo's default, but the file says it
+    ('<option timestep="0.005"/>', 0.005, None),  # the check's timestep is the model's: nothing replaced
+    ('', None, None),  # the file sets none (MuJoCo's default 0.002 s is not the model's choice)
+])
+def test_the_models_timestep_replaced_is_noted(tmp_path, option, override, noted):
+    s = rod(tmp_path, '<motor name="m1" joint="j1"/>', extension=option)
+    sc = load_scenario(s, overrides={"timestep": override} if override else None)
+    case = sc.cases[0]
+    cm = prepare(sc.arm(case), path=case.model_path, timestep=case.timestep)
+    assert cm.model.opt.timestep == (override or 0.001)
+    said = [n for n in cm.notes if "timestep" in n]
+    assert (said[0].startswith(noted) and len(said) == 1) if noted else not said, said
