@@ -17,6 +17,7 @@ import numpy as np
 from eqcheck.models.arm import PRISMATIC, REVOLUTE, ArmModel, Body, Geometry, Joint, Motor, PartFrame
 from eqcheck.models.errors import InputError, not_a_file
 from eqcheck.models.mjcf_assets import drop_missing_assets
+from eqcheck.models.mujoco_log import captured, nan_attribute
 from eqcheck.models.transforms import axis_angle_to_mat, mat_to_quat, quat_to_mat
 
 VISUAL_CLASS = "visual"
@@ -417,11 +418,18 @@ def read_mjcf_spec(path: str | Path, *, notes: list | None = None) -> mujoco.MjS
     problem = not_a_file(p)
     if problem is not None:
         raise problem
-    try:
-        spec = mujoco.MjSpec.from_file(str(p))
-    except Exception as e:  # MuJoCo raises ValueError/RuntimeError with its own message
-        raise InputError(str(p), "", f"MuJoCo cannot load this MJCF: {' '.join(str(e).split())}") from None
-    found = drop_missing_assets(spec, p)
+    with captured() as said:  # MuJoCo's parser warns (a NaN): not on stderr, no MUJOCO_LOG.TXT
+        try:
+            spec = mujoco.MjSpec.from_file(str(p))
+        except Exception as e:  # MuJoCo raises ValueError/RuntimeError with its own message
+            raise InputError(str(p), "", f"MuJoCo cannot load this MJCF: {' '.join(str(e).split())}") from None
+    if any("'nan'" in w.lower() for w in said):  # MuJoCo: "XML contains a 'NaN'", naming no attribute
+        found = nan_attribute(p)
+        if found is not None:
+            raise InputError(found[0], found[1], f"must be finite, got {found[2]!r} (NaN)")
+        raise InputError(str(p), "", f"MuJoCo: {' '.join(said[0].split())}")
+    found = [f"MuJoCo warned while reading the model: {' '.join(w.split())}" for w in dict.fromkeys(said)]
+    found += drop_missing_assets(spec, p)
     if notes is not None:
         notes.extend(found)
     return name_unnamed(spec)

@@ -17,29 +17,18 @@ simulation of the case.
 
 from __future__ import annotations
 
-import contextlib
 import re
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
+from eqcheck.models.mujoco_log import captured  # the one handler, also around reading MJCF files
+
 __all__ = ["Stop", "captured", "find_stops", "integration_break", "refused_control", "unstable_value", "warning_text",
            "warning_time", "match_warnings"]
 
 _TIME = re.compile(r"\s*(?:The simulation is unstable\.\s*)?Time\s*=\s*([-+]?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)\.?\s*$")
-
-
-@contextlib.contextmanager
-def captured():
-    """``with captured() as messages:`` MuJoCo's warning texts during the block, in order (list of str)."""
-    messages: list[str] = []
-    previous = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(messages.append)  # list.append: safe from rollout's worker threads
-    try:
-        yield messages
-    finally:
-        mujoco.set_mju_user_warning(previous)
 
 
 def integration_break(states: np.ndarray, timestep: float) -> int | None:

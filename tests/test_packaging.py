@@ -75,8 +75,9 @@ def test_imports_flow_down_and_use_the_namespace():
 
 def test_analysis_and_models_never_import_mujoco_or_matplotlib():
     """The analytic side is independent of the simulator it is checked against; only the MJCF
-    builder and reader in models/ talk to MuJoCo (MjSpec), lazily where they can."""
-    allowed = {"eqcheck.models.mjcf", "eqcheck.models.mjcf_assets", "eqcheck.models.urdf"}
+    builder and reader in models/ talk to MuJoCo (MjSpec, and its warning handler while reading), lazily where
+    they can."""
+    allowed = {"eqcheck.models.mjcf", "eqcheck.models.mjcf_assets", "eqcheck.models.urdf", "eqcheck.models.mujoco_log"}
     bad = []
     for name, path in _modules():
         if _layer(name) not in (0, 1) or name in allowed:
