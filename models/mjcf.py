@@ -108,8 +108,22 @@ def build_model(arm: ArmModel, *, timestep: float = 0.001) -> mujoco.MjModel:
     return build_spec(arm, timestep=timestep).compile()
 
 
+MJCF_SUFFIXES = (".xml", ".mjcf")  # what `model_format` reads back as MJCF
+
+
+def check_mjcf_name(path: str | Path, *, field: str = "") -> None:
+    """InputError (naming ``field``, where the name was given) unless the file name ``path`` ends in .xml or
+    .mjcf (any case): an MJCF written under another format's name (arm.urdf, arm.toml) would be read back as
+    that format, or not at all."""
+    suffix = Path(path).suffix
+    if suffix.lower() not in MJCF_SUFFIXES:
+        raise InputError(str(path), field, f"the output is MJCF, but the suffix {suffix or '(none)'!r} is not MJCF's: "
+                                        "give a file name ending in .xml or .mjcf")
+
+
 def write_mjcf(arm: ArmModel, path: str | Path, *, timestep: float = 0.001) -> Path:
-    """Write the MJCF XML of the arm to ``path`` (atomically) and return it.
+    """Write the MJCF XML of the arm to ``path`` (atomically) and return it; ``path`` ends in .xml or
+    .mjcf (`check_mjcf_name`: else an InputError).
 
     Raises `eqcheck.models.errors.OutputError` when ``path`` cannot be written (a
     directory, a missing or read-only folder, a full disk); nothing is left behind.
@@ -117,6 +131,7 @@ def write_mjcf(arm: ArmModel, path: str | Path, *, timestep: float = 0.001) -> P
     from eqcheck.models.outfile import check_output_file, write_atomic
 
     check_output_file(path)  # before the build: a bad path is reported first
+    check_mjcf_name(path)
     spec = build_spec(arm, timestep=timestep)
     spec.compile()
     xml = _restore_precision(spec.to_xml(), arm)

@@ -17,6 +17,7 @@ import pytest
 
 from eqcheck.cli.main import main
 from eqcheck.models import outfile
+from eqcheck.models.mjcf import model_format
 
 REPO = Path(__file__).resolve().parent.parent
 ARM = REPO / "models" / "seed_arm_rr.toml"
@@ -68,6 +69,25 @@ def test_build_bad_output(places, capsys, out, why):
     assert rc == 2
     _one_line_error(err, "eqcheck build: error:", str(places / out), why)
     assert _tree(places) == before
+
+
+@pytest.mark.parametrize("out", ["arm.urdf", "arm.toml", "arm.json", "arm"])
+def test_build_refuses_a_name_of_another_format(places, capsys, out):
+    """build writes MJCF: under a .urdf (or .toml, .json, no suffix) name it would be read back as another
+    format or not at all, so the name is refused before anything is read or written (one line, exit 2)."""
+    before = _tree(places)
+    rc, _, err = _cli(["build", ARM, "-o", places / out], capsys)
+    assert rc == 2
+    _one_line_error(err, "eqcheck build: error:", f"{places / out}: --output:", "give a file name ending in .xml or .mjcf")
+    assert _tree(places) == before
+    # the negative control: the MJCF suffixes (any case) are written, and read back as MJCF
+    for ok in ("arm.xml", "arm.MJCF"):
+        rc, _, err = _cli(["build", ARM, "-o", places / ok], capsys)
+        assert rc == 0 and (places / ok).is_file(), err
+        assert model_format(places / ok) == "mjcf"
+    with pytest.raises(SystemExit):
+        main(["build", "--help"])
+    assert "its name ends in .xml or .mjcf" in " ".join(capsys.readouterr().out.split())
 
 
 def test_build_output_under_proc(capsys):

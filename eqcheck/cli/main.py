@@ -37,8 +37,11 @@ class UsageError(InputError):
 
 
 def cmd_build(args) -> int:
-    from eqcheck.models.mjcf import load_arm, write_mjcf
+    from eqcheck.models.mjcf import check_mjcf_name, load_arm, write_mjcf
+    from eqcheck.models.outfile import check_output_file
 
+    check_output_file(args.output)  # the output's name before the model is read: a bad one is reported first
+    check_mjcf_name(args.output, field="--output")
     arm = load_arm(args.model)
     out = write_mjcf(arm, args.output, timestep=args.timestep)
     print(f"wrote {out}: {len(arm.bodies)} bodies, {arm.nq} joints {list(arm.joint_names)}, "
@@ -207,7 +210,8 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("build", help="write the MJCF of a CAD parameter file (or re-export an MJCF)",
                        description="Build the MuJoCo model (MJCF) of an arm from its CAD parameter file.")
     b.add_argument("model", help="CAD parameter file (.toml), MJCF (.xml) or URDF (.urdf)")
-    b.add_argument("-o", "--output", required=True, help="MJCF file to write (into an existing folder)")
+    b.add_argument("-o", "--output", required=True,
+                   help="MJCF file to write (into an existing folder); its name ends in .xml or .mjcf")
     b.add_argument("--timestep", type=float, default=0.001, help="simulation timestep in s (default 0.001)")
     b.set_defaults(func=cmd_build)
 
