@@ -369,7 +369,7 @@ def arm_from_mjmodel(model: mujoco.MjModel, *, source: str = "", notes=()) -> Ar
         ))
     motors = []
     for ai in range(model.nu):
-        if int(model.actuator_trntype[ai]) != int(mujoco.mjtTrn.mjTRN_JOINT):
+        if int(model.actuator_trntype[ai]) not in (int(mujoco.mjtTrn.mjTRN_JOINT), int(mujoco.mjtTrn.mjTRN_JOINTINPARENT)):
             continue
         ji = model.actuator_trnid[ai, 0]
         rating = None

@@ -42,6 +42,10 @@ DISABLED = (
     mujoco.mjtDisableBit.mjDSBL_CONSTRAINT,
 )
 
+# transmissions that apply the actuator's force to one joint's dof times the gear (for hinges and slides,
+# jointinparent is the same transmission as joint)
+_ON_JOINT = (mujoco.mjtTrn.mjTRN_JOINT, mujoco.mjtTrn.mjTRN_JOINTINPARENT)
+
 
 def _readonly(a) -> np.ndarray:
     a = np.array(a)
@@ -188,11 +192,11 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
     # joints of the spec, by name, to attach motors where none exists
     actuated: dict[str, mujoco.MjsActuator] = {}
     for a in spec.actuators:
-        if a.trntype == mujoco.mjtTrn.mjTRN_JOINT and a.target in joint_names and a.target not in actuated:
+        if a.trntype in _ON_JOINT and a.target in joint_names and a.target not in actuated:
             actuated[a.target] = a
     plugged: list[tuple[mujoco.MjsActuator, str]] = []  # actuators a plugin drove, and the plugin (now removed)
     for a in spec.actuators:
-        if a.trntype != mujoco.mjtTrn.mjTRN_JOINT or actuated.get(a.target) is not a:
+        if a.trntype not in _ON_JOINT or actuated.get(a.target) is not a:
             # any other actuator must not push: a motor of zero gain (no bias, no activation, no plugin)
             label, note = _not_the_driver(a, actuated)
             plugin = _to_torque_motor(a)
@@ -258,7 +262,7 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
     drive, scale, climit, flimit, jlimit = [], [], [], [], []
     for jid in names.joint_id:
         aid = next(i for i in range(model.nu)
-                   if model.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[i, 0] == jid
+                   if int(model.actuator_trntype[i]) in map(int, _ON_JOINT) and model.actuator_trnid[i, 0] == jid
                    and model.actuator_gainprm[i, 0] != 0)
         drive.append(aid)
         scale.append(float(model.actuator_gear[aid, 0] * model.actuator_gainprm[aid, 0]))
@@ -301,6 +305,7 @@ def _to_torque_motor(a: mujoco.MjsActuator) -> str | None:
     a.actrange = [0.0, 0.0]
     a.actdim = -1  # MuJoCo's default: the dynamics' own (none)
     a.actearly = False
+    a.inheritrange = 0.0  # a position servo's control range taken from its joint's: not a torque's
     a.plugin.active = False
     return plugin
 
@@ -320,7 +325,7 @@ def _remove_plugins(spec: mujoco.MjSpec, plugged) -> None:
 def _not_the_driver(a: mujoco.MjsActuator, drivers: dict[str, mujoco.MjsActuator]) -> tuple[str, str]:
     """(short label, note) of an actuator that is not its joint's driver, saying what it acts on."""
     name = a.name or "(unnamed)"
-    if a.trntype in (mujoco.mjtTrn.mjTRN_JOINT, mujoco.mjtTrn.mjTRN_JOINTINPARENT) and a.target in drivers:
+    if a.trntype in _ON_JOINT and a.target in drivers:
         driver = drivers[a.target].name or "(unnamed)"
         return (f"actuator {name} (second actuator on joint {a.target})",
                 f"actuator {name} is a second actuator on joint {a.target} (driven by {driver}): switched off "

@@ -166,19 +166,23 @@ def test_a_plugin_the_check_cannot_remove_is_one_line(tmp_path, monkeypatch, cap
     assert len(err.strip().splitlines()) == 1 and "actuator m1 was driven by plugin mujoco.pid" in err, err
 
 
-@pytest.mark.parametrize("actuators, label", [
-    ('<intvelocity name="m1" joint="j1" kp="300" actrange="-3 3"/>', "integrator actuator m1 (run as a torque motor)"),
+@pytest.mark.parametrize("actuators, label, joint", [
+    ('<intvelocity name="m1" joint="j1" kp="300" actrange="-3 3"/>', "integrator actuator m1 (run as a torque motor)", ""),
     ('<general name="m1" joint="j1" dyntype="filter" dynprm="0.05" actlimited="true" actrange="-5 5" actearly="true"/>',
-     "filtered actuator m1 (run as a torque motor)"),
+     "filtered actuator m1 (run as a torque motor)", ""),
     ('<motor name="m1" joint="j1"/><intvelocity name="m2" joint="j1" kp="300" actrange="-3 3"/>',
-     "actuator m2 (second actuator on joint j1)"),
+     "actuator m2 (second actuator on joint j1)", ""),
+    # a position servo whose control range is its joint's (inheritrange): not a torque rating
+    ('<position name="m1" joint="j1" kp="300" inheritrange="1"/>', "position actuator m1 (run as a torque motor)",
+     'range="-60 60"'),  # degrees, the MJCF default
 ])
-def test_actuators_with_activation_state_run_as_motors(tmp_path, capsys, actuators, label):
+def test_actuators_with_activation_state_run_as_motors(tmp_path, capsys, actuators, label, joint):
     """An activation range (actrange) without dynamics fails MuJoCo's compile: converting an integrating or
-    filtered actuator to a motor clears it. tau_eq holds, a 1 % wrong claim fails, and `torques` works."""
+    filtered actuator to a motor clears it (and a control range inherited from the joint's). tau_eq holds, a
+    1 % wrong claim fails, and `torques` works."""
     from eqcheck.cli.main import main
 
-    s = rod(tmp_path, actuators)
+    s = rod(tmp_path, actuators, joint=joint)
     r = check(s, claimed=[1.01 * TAU])
     assert r.passed and not r.claimed.passed and r.claimed.verdict.max_drift > r.case.tolerance
     assert label in [lab for lab, _ in r.switched_off]
@@ -192,13 +196,21 @@ def test_actuators_with_activation_state_run_as_motors(tmp_path, capsys, actuato
 
 @pytest.mark.parametrize("second", ['<position name="x" joint="j1" kp="500"/>', '<velocity name="x" joint="j1" kv="100"/>',
                                     '<damper name="x" joint="j1" kv="100" ctrlrange="0 1"/>',
-                                    '<motor name="x" joint="j1" gear="2"/>'])
+                                    '<motor name="x" joint="j1" gear="2"/>', '<motor name="x" jointinparent="j1"/>'])
 def test_second_actuator_on_a_driven_joint_is_named_so(tmp_path, second):
     r = check(rod(tmp_path, '<motor name="m1" joint="j1"/>' + second), claimed=[1.01 * TAU])
     assert r.passed and not r.claimed.passed and r.claimed.verdict.max_drift > r.case.tolerance
     assert r.switched_off == (("actuator x (second actuator on joint j1)",
                                "actuator x is a second actuator on joint j1 (driven by m1): switched off for the check"),)
     assert not [n for n in r.notes if "drives no joint" in n or "not the driver" in n]
+
+
+def test_a_jointinparent_motor_drives_its_joint(tmp_path):
+    """For a hinge, MuJoCo's jointinparent transmission is the joint's: the motor drives it (no motor added,
+    nothing switched off), tau_eq holds and a 1 % wrong claim fails."""
+    r = check(rod(tmp_path, '<general name="m1" jointinparent="j1" gear="2"/>'), claimed=[1.01 * TAU])
+    assert r.passed and not r.claimed.passed and r.claimed.verdict.max_drift > r.case.tolerance
+    assert r.switched_off == () and not [n for n in r.notes if "no actuator" in n], r.notes
 
 
 def test_an_actuator_on_a_site_says_what_it_acts_on(tmp_path):
