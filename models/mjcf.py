@@ -372,15 +372,11 @@ def arm_from_mjmodel(model: mujoco.MjModel, *, source: str = "", notes=()) -> Ar
         if int(model.actuator_trntype[ai]) not in (int(mujoco.mjtTrn.mjTRN_JOINT), int(mujoco.mjtTrn.mjTRN_JOINTINPARENT)):
             continue
         ji = model.actuator_trnid[ai, 0]
-        rating = None
-        if model.actuator_ctrllimited[ai]:
-            lo, hi = model.actuator_ctrlrange[ai]
-            rating = float(min(abs(lo), abs(hi))) or None
         motors.append(Motor(
             name=_name(model, obj.mjOBJ_ACTUATOR, ai, "actuator"),
             joint=_name(model, obj.mjOBJ_JOINT, ji, "joint"),
             gear=float(model.actuator_gear[ai, 0]),
-            rating=rating,
+            rating=_rating(model, ai, ji),
         ))
     gravity = tuple(float(x) for x in model.opt.gravity)
     if model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_GRAVITY):
@@ -397,6 +393,29 @@ def arm_from_mjmodel(model: mujoco.MjModel, *, source: str = "", notes=()) -> Ar
         source=source,
         notes=tuple(notes),
     )
+
+
+def _rating(model: mujoco.MjModel, ai: int, ji: int) -> float | None:
+    """The motor effort (N m | N at the motor, the joint's effort / gear) that MuJoCo's clamps let actuator
+    ``ai`` apply to joint ``ji`` in both senses, or None when nothing limits it: the least of its control
+    range times its gain (a plain motor's only: a servo's or a plugin's control is a setpoint, and the check
+    runs those unrated), its force range (``forcerange``) and the joint's ``actuatorfrcrange`` / |gear|."""
+    def half(r) -> float:  # the range that holds in both senses
+        return float(min(abs(r[0]), abs(r[1])))
+
+    limits = []
+    motor = (int(model.actuator_dyntype[ai]) == int(mujoco.mjtDyn.mjDYN_NONE)
+             and int(model.actuator_gaintype[ai]) == int(mujoco.mjtGain.mjGAIN_FIXED)
+             and int(model.actuator_biastype[ai]) == int(mujoco.mjtBias.mjBIAS_NONE)
+             and int(model.actuator_plugin[ai]) < 0)
+    if motor and model.actuator_ctrllimited[ai]:
+        limits.append(half(model.actuator_ctrlrange[ai]) * abs(float(model.actuator_gainprm[ai, 0])))
+    if model.actuator_forcelimited[ai]:
+        limits.append(half(model.actuator_forcerange[ai]))
+    gear = abs(float(model.actuator_gear[ai, 0]))
+    if model.jnt_actfrclimited[ji] and gear > 0:
+        limits.append(half(model.jnt_actfrcrange[ji]) / gear)
+    return (min(limits) or None) if limits else None
 
 
 def name_unnamed(spec: mujoco.MjSpec) -> mujoco.MjSpec:

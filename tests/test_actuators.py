@@ -244,3 +244,38 @@ def test_the_models_timestep_replaced_is_noted(tmp_path, option, override, noted
     assert cm.model.opt.timestep == (override or 0.001)
     said = [n for n in cm.notes if "timestep" in n]
     assert (said[0].startswith(noted) and len(said) == 1) if noted else not said, said
+
+
+# -- the arm's motor rating is what MuJoCo's clamps let the check's motor apply -------------------------
+
+
+@pytest.mark.parametrize("actuator, joint, capacity", [
+    ('<motor name="m1" joint="j1" gear="2" ctrlrange="-1.5 1.5"/>', "", 3.0),
+    ('<general name="m1" joint="j1" gainprm="3" ctrlrange="-1 1"/>', "", 3.0),  # the gain counts
+    ('<motor name="m1" joint="j1" gear="-2" ctrlrange="-5 5" forcerange="-0.7 0.7"/>', "", 1.4),
+    ('<motor name="m1" joint="j1" gear="3" ctrlrange="-1 1"/>', 'actuatorfrcrange="-1.2 1.2"', 1.2),
+    ('<motor name="m1" joint="j1" gear="3"/>', 'actuatorfrcrange="-2 1.5"', 1.5),
+    ('<position name="m1" joint="j1" kp="100" ctrlrange="-1.57 1.57"/>', "", None),  # a setpoint, not a torque
+    ('<position name="m1" joint="j1" kp="100" ctrlrange="-1.57 1.57" forcerange="-2 2"/>', "", 2.0),
+    ('<motor name="m1" joint="j1"/>', "", None),
+])
+def test_rating_is_what_the_check_model_applies(tmp_path, actuator, joint, capacity):
+    """The sweep's capacity |rating x gear| of an MJCF motor equals the largest joint effort MuJoCo applies
+    in the check's model in both senses (control +-1e9): control range x gain, force range and the joint's
+    actuatorfrcrange all clamp it; a servo's control range is a setpoint (unrated, as the check runs it)."""
+    from eqcheck.analysis.sweep import capacities
+
+    rod(tmp_path, actuator, joint=joint)
+    arm = load_arm(tmp_path / "m.xml")
+    cm = prepare(arm, path=tmp_path / "m.xml")
+    applied = []
+    for sign in (1.0, -1.0):
+        d = mujoco.MjData(cm.model)
+        d.ctrl[cm.drive[0]] = sign * 1e9
+        mujoco.mj_forward(cm.model, d)
+        applied.append(abs(d.qfrc_actuator[0]))
+    (cap,) = capacities(arm)
+    if capacity is None:
+        assert math.isnan(cap) and min(applied) > 1e8
+    else:
+        assert cap == pytest.approx(capacity, rel=1e-12) and cap == pytest.approx(min(applied), rel=1e-12)
