@@ -274,21 +274,23 @@ def as_load_batch(loads, nbody: int) -> LoadBatch:
 
 
 def resolve_load(arm: ArmModel, *, body_or_part: str, point=None, force, moment=(0.0, 0.0, 0.0)) -> Load:
-    """A `Load` from a body or CAD part name (the scenario layer's bridge).
+    """A `Load` from a body, CAD part, URDF link or site name (the scenario layer's bridge).
 
-    ``body_or_part``: a body name or the name of a CAD part merged into a body
-    (resolved with ``arm.locate``). ``point`` (3,) m in that body's or part's own
-    frame; it is mapped into the body frame (pos + rot @ point). Default (None):
-    the centre of mass of the BODY the name belongs to, also for a part name (the
-    arm model keeps only combined body mass properties, not the part's own centre
-    of mass). ``force`` (3,) N and ``moment`` (3,) N m are in world axes, not in
-    the part frame; the moment is a free couple.
+    ``body_or_part``: a body name or the name of a frame merged into a body (resolved
+    with ``arm.locate``). ``point`` (3,) m in that body's or part's own frame; it is
+    mapped into the body frame (pos + rot @ point). Default (None): ``arm.default_point``,
+    the named thing's centre of mass: a part's or link's OWN centre of mass, also when it
+    is merged into a body with others; a body's combined one only for a name that is a
+    body without mass of its own (or an MJCF body); the origin of a frame without mass (a
+    site, a massless part), which has no centre of mass. ``force`` (3,) N and ``moment``
+    (3,) N m are in world axes, not in the part frame; the moment is a free couple.
     """
     if not isinstance(body_or_part, str):
         raise ValueError(f"body_or_part: expected a body or part name (str), got {body_or_part!r}")
-    index, pos, rot = arm.locate(body_or_part)
     if point is None:
-        p_body = np.asarray(arm.bodies[index].com, float)
+        at = arm.default_point(body_or_part)
+        index, p_body = at.body, np.asarray(at.point, float)
     else:
+        index, pos, rot = arm.locate(body_or_part)
         p_body = np.asarray(pos, float) + np.asarray(rot, float) @ np.asarray(_vec3(point, "point"))
     return Load(body=index, point=p_body, force=_vec3(force, "force"), moment=_vec3(moment, "moment"))

@@ -67,11 +67,38 @@ class Joint:
 
 @dataclass(frozen=True)
 class PartFrame:
-    """A CAD part merged into a body: its frame in the body frame."""
+    """A named frame of a body: a CAD part or URDF link merged into it, or an MJCF site.
+
+    ``pos``, ``quat`` place the frame in the body frame (m). ``mass`` (kg) and ``com`` (3,) m,
+    in this frame's own axes and origin, are the part's or link's OWN mass properties (kept when
+    welded or fixed parts are merged into one body, so that a load "at its centre of mass" is at
+    this part's, not the body's combined one); ``mass = 0`` and ``com = None``: a frame without
+    mass of its own (a site, a reference part, a massless link), which has no centre of mass.
+    """
 
     name: str
     pos: Vec3 = (0.0, 0.0, 0.0)
     quat: Quat = (1.0, 0.0, 0.0, 0.0)
+    mass: float = 0.0
+    com: Vec3 | None = None
+
+
+OWN_COM = "own_com"  # a named part's, link's or body's own centre of mass
+BODY_COM = "body_com"  # the combined centre of mass of a body (every part merged into it)
+FRAME_ORIGIN = "frame_origin"  # the origin of a frame without mass (a site, a massless part or link): no centre of mass
+
+
+@dataclass(frozen=True)
+class DefaultPoint:
+    """Where a load or payload on a named body, part, link or site acts when no point is given: ``body``
+    index, ``point`` (3,) m in that body's frame, and ``of``: `OWN_COM` (the named thing's own centre of
+    mass: a part or link merged into a body keeps its own), `BODY_COM` (a body's combined centre of mass:
+    the name is a body that has no mass of its own, or an MJCF body, which nothing is merged into) or
+    `FRAME_ORIGIN` (a frame without mass, which has no centre of mass: its origin)."""
+
+    body: int
+    point: Vec3
+    of: str
 
 
 @dataclass(frozen=True)
@@ -140,6 +167,9 @@ class ArmModel:
     gravity: Vec3 = (0.0, 0.0, -9.81)
     source: str = ""
     notes: tuple[str, ...] = field(default=(), compare=False)
+    # names the file defines that are no frame of any body, with why (e.g. a massless URDF link merged into the
+    # link it moves: it turns with its own joint only, so none of its points is fixed in a simulated body)
+    gone: tuple[tuple[str, str], ...] = field(default=(), compare=False)
 
     # -- derived, read-only views (of frozen fields: computed once per arm, kept in the instance) --
     @cached_property
@@ -195,8 +225,31 @@ class ArmModel:
         if found is not None:
             self.__dict__["_located"][name] = found
             return found[0], found[1].copy(), found[2].copy()
+        for gone, why in self.gone:
+            if gone == name:
+                raise ValueError(f"{name!r} cannot carry loads: {why}")
         known = [b.name for b in self.bodies] + [p.name for b in self.bodies for p in b.parts]
         raise ValueError(f"unknown body or part {name!r}; known: {sorted(set(known))}")
+
+    def default_point(self, name: str) -> DefaultPoint:
+        """Where a load on ``name`` without a point acts ("at its centre of mass"), see `DefaultPoint`.
+
+        A part or link merged into a body (CAD welds, URDF fixed joints) has its own centre of mass,
+        also when it gives the body its name; a body without mass of its own (an MJCF body, or one
+        whose own part is massless) has its combined one; a frame without any mass (a site, a massless
+        part or link, a massless body) has none, and the load acts at its origin. ValueError: unknown name.
+        """
+        from eqcheck.models.transforms import quat_to_mat
+
+        index, pos, _ = self.locate(name)
+        body = self.bodies[index]
+        own = next((p for p in body.parts if p.name == name), None)
+        if own is not None and own.mass > 0 and own.com is not None:
+            point = np.asarray(own.pos, float) + quat_to_mat(own.quat) @ np.asarray(own.com, float)
+            return DefaultPoint(index, tuple(float(x) for x in point), OWN_COM)
+        if body.name == name and body.mass > 0:
+            return DefaultPoint(index, tuple(float(x) for x in body.com), BODY_COM)
+        return DefaultPoint(index, tuple(float(x) for x in pos), FRAME_ORIGIN)
 
     def moves(self, index: int) -> bool:
         """True when body ``index`` is moved by a joint (its own or an ancestor's); False if welded to the world."""

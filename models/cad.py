@@ -346,7 +346,10 @@ def _assemble(file, name, ground, parts, conns, order, gravity, motors) -> ArmMo
             part = parts[p]
             if part.mass > 0:  # massless reference parts add nothing (their frames stay named frames)
                 items.append((part.mass, pos + rot @ part.com, rot @ part.inertia @ rot.T))
-            frames.append(PartFrame(p, as_tuple(pos), mat_to_quat(rot)))
+            # the part's own mass and centre of mass (part frame) stay with its frame: a load "at M2's centre
+            # of mass" is at M2's, not at the combined body's
+            frames.append(PartFrame(p, as_tuple(pos), mat_to_quat(rot), float(part.mass),
+                                    as_tuple(part.com) if part.mass > 0 else None))
             if part.shape is not None:
                 geoms.append(_place_geometry(part.shape, pos, rot))
         mass, com, inertia = combine_inertials(items) if items else (0.0, np.zeros(3), np.zeros((3, 3)))

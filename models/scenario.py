@@ -16,12 +16,12 @@ Format (documented in ``models/README.md``)::
     description = "..."             # optional
     [[case.load]]
     body = "link1"                  # a part or body of the model
-    point = [900, 0, 0]             # in that part's/body's frame; default: the body's centre of mass
+    point = [900, 0, 0]             # in that part's/body's frame; default: that part's/link's/body's own centre of mass
     force = [1.2, -0.2, 0]          # world axes, N
     moment = [0, 0, 0]              # world axes, N*<length>
     [[case.payload]]
     body = "link2"                  # a mass carried by the arm: its weight mass * gravity acts at the point
-    point = [1000, 0, 0]            # in that part's/body's frame; default: the body's centre of mass
+    point = [1000, 0, 0]            # in that part's/body's frame; default: that part's/link's/body's own centre of mass
     mass = 0.5                      # kg (or [units] mass)
 
 A load is the wrench the environment exerts ON the arm, in world axes: an endpoint that
@@ -67,8 +67,9 @@ REACH_FACTOR = 2.0  # a load point farther than this many arm reaches from its b
 class LoadSpec:
     """An external load as the user gave it, in SI: the wrench ON the arm.
 
-    ``point`` is in the frame of ``body`` (a body or CAD part name), m, or None
-    for the body's centre of mass; ``force`` (N) and ``moment`` (N m, a free
+    ``point`` is in the frame of ``body`` (a body, CAD part, URDF link or site name), m,
+    or None for the centre of mass of what ``body`` names (a part's or link's own, also
+    when merged into a body with others; a massless frame's origin: `ArmModel.default_point`); ``force`` (N) and ``moment`` (N m, a free
     couple) are in world axes. A payload has a ``mass`` (kg) and zero force and
     moment: its force is its weight, ``mass * gravity`` with the model's gravity
     vector, and nothing when the case has gravity off (`force_on_arm`).
@@ -84,6 +85,12 @@ class LoadSpec:
     def kind(self) -> str:
         """'payload' (a mass whose weight acts at the point) or 'force' (a given force and couple)."""
         return "force" if self.mass is None else "payload"
+
+    def at(self, arm: ArmModel) -> str:
+        """Where it acts, for outputs: 'point' (the given point), 'own_com' (the named part's, link's or body's own
+        centre of mass), 'body_com' (the combined centre of mass of the body the name is) or 'frame_origin' (a frame
+        without mass has no centre of mass); `ArmModel.default_point`."""
+        return "point" if self.point is not None else arm.default_point(self.body).of
 
     def force_on_arm(self, gravity) -> tuple[float, float, float]:
         """The force on the arm (3,) N, world axes; ``gravity`` (3,) m/s^2, or None when gravity is off."""

@@ -325,8 +325,11 @@ def _assemble(r: _Reader, name: str, links, incoming, order) -> ArmModel:
             ine = inertials[m]
             if ine is not None and ine.mass > 0:
                 items.append((ine.mass, pos + rot @ ine.com, rot @ ine.inertia @ rot.T))
-            if m != b:
-                frames.append(PartFrame(m, as_tuple(pos), mat_to_quat(rot)))
+            # every link of the body (its own too, as CAD parts are) is a named frame that keeps its own mass and
+            # centre of mass: a load "at its centre of mass" is at the link's, not the merged body's
+            massive = ine is not None and ine.mass > 0
+            frames.append(PartFrame(m, as_tuple(pos), mat_to_quat(rot), ine.mass if massive else 0.0,
+                                        as_tuple(ine.com) if massive else None))
             for g in _visuals(r, links[m], f"link {m!r}", visual_notes):
                 geoms.append(_place(g, pos, rot))
         if items:
@@ -359,10 +362,18 @@ def _assemble(r: _Reader, name: str, links, incoming, order) -> ArmModel:
     if fixed:
         notes.append(f"URDF: {fixed} links on fixed joints merged into their parents' bodies "
                      "(combined mass properties; their frames stay named frames for loads)")
+    gone = []
     for link, (into, lost) in merged.items():
         notes.append(f"URDF: link {link!r} has no mass and moves one link, {into!r}: its joint is simulated as a "
                      f"joint of {into!r}'s body (MuJoCo cannot simulate a massless moving body; the kinematics are "
                      f"exact), so {[link, *lost]} cannot carry loads")
+        joint = incoming[link].name
+        why = (f"URDF link {link!r} has no mass and was merged into {into!r}: its joint {joint!r} is simulated as a "
+               f"joint of the body of {into!r} (MuJoCo cannot simulate a massless moving body), so {link!r} turns "
+               f"with {joint!r} but not with the joints after it and none of its points is fixed in a simulated "
+               f"body; load {into!r} or {incoming[link].parent!r} instead, or give {link!r} an <inertial>")
+        gone.append((link, why))
+        gone += [(f, f"it is a frame fixed to link {link!r}, which cannot carry loads: {why}") for f in lost]
     if visual_notes:
         dropped = ", ".join(f"{n} {k}" for k, n in sorted(visual_notes.items()))
         notes.append(f"URDF visuals not loaded ({dropped}): meshes are not needed for statics (never opened; "
@@ -372,7 +383,7 @@ def _assemble(r: _Reader, name: str, links, incoming, order) -> ArmModel:
         notes.append(f"joints without <limit effort> (unrated motors): {unrated}")
     notes.append(f"gravity {list(GRAVITY)} m/s^2 along the root link's z axis (the ROS convention)")
     arm = ArmModel(name=name, bodies=tuple(bodies), motors=motors, gravity=GRAVITY, source=r.file,
-                   notes=tuple(notes))
+                   notes=tuple(notes), gone=tuple(gone))
     check_arm(arm, r.file)  # every number within its bound, as for the other formats
     return arm
 
@@ -440,7 +451,7 @@ def _merge_massless(r: _Reader, recs: dict, incoming) -> dict:
             raise r.error(f"link {b!r}", f"has no mass; merged into {c!r}, joints {[jt.name for jt in child.joints]} "
                                          f"{problem}: the mass matrix would be singular; give {b!r} an <inertial>")
         kids[rec.parent] = [c if x == b else x for x in kids[rec.parent]]
-        merged[b] = (c, [f.name for f in rec.frames])
+        merged[b] = (c, [f.name for f in rec.frames if f.name != b])
         for m, (into, lost) in list(merged.items()):
             if into == b:
                 merged[m] = (c, lost)

@@ -160,7 +160,8 @@ class CaseResult:
             "gravity": self.case.gravity,
             "loads": [
                 {"body": self.arm.bodies[ld.body].name, "point": list(ld.point), "force": list(ld.force),
-                 "moment": list(ld.moment), "kind": spec.kind, "mass": spec.mass}
+                 "moment": list(ld.moment), "kind": spec.kind, "mass": spec.mass, "on": spec.body,
+                 "at": spec.at(self.arm)}
                 for spec, ld in zip(self.case.loads, self.loads)
             ],
             "tau_eq": list(self.tau_eq),

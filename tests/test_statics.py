@@ -7,6 +7,8 @@ environment applies ON the arm.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -422,7 +424,8 @@ def test_few_joints_are_regular_but_have_reciprocal_wrenches():
 # ----------------------------------------------------------------------------- loads API
 def test_resolve_load_from_body_and_part_names():
     """A part named 'tool' sits at (0.1, 0, 0) in body 'link2', rotated 90 deg about z:
-    part point (0.05, 0, 0) is body point (0.1, 0.05, 0). No point: the body's com."""
+    part point (0.05, 0, 0) is body point (0.1, 0.05, 0). No point: the tool's own centre of mass, or its
+    origin while it has no mass (never the body's combined com); the body's own com for the body's name."""
     tool = PartFrame("tool", pos=(0.1, 0, 0), quat=(np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)))
     base = planar(m1=1.0, m2=1.0)
     b2 = base.bodies[1]
@@ -431,7 +434,12 @@ def test_resolve_load_from_body_and_part_names():
     assert ld.body == 1
     np.testing.assert_allclose(ld.point, (0.1, 0.05, 0.0), atol=1e-16)
     assert ld.force == (1.0, 2.0, 3.0) and ld.moment == (0.0, 0.0, 1.0)
-    np.testing.assert_allclose(resolve_load(arm, body_or_part="tool", force=(0, 1, 0)).point, b2.com)
+    np.testing.assert_allclose(resolve_load(arm, body_or_part="tool", force=(0, 1, 0)).point, (0.1, 0, 0), atol=0)
+    np.testing.assert_allclose(resolve_load(arm, body_or_part=b2.name, force=(0, 1, 0)).point, b2.com, atol=0)
+    heavy = dataclasses.replace(tool, mass=0.2, com=(0.02, 0.0, 0.0))  # its own com, in its own (turned) frame
+    arm2 = dataclasses.replace(arm, bodies=(arm.bodies[0], dataclasses.replace(arm.bodies[1], parts=(heavy,))))
+    np.testing.assert_allclose(resolve_load(arm2, body_or_part="tool", force=(0, 1, 0)).point, (0.1, 0.02, 0),
+                               atol=1e-16)
     np.testing.assert_allclose(resolve_load(arm, body_or_part="link1", point=(0.2, 0, 0), force=(0, 1, 0)).point, (0.2, 0, 0))
     with pytest.raises(ValueError, match="unknown body or part 'nope'"):
         resolve_load(arm, body_or_part="nope", force=(0, 0, 0))

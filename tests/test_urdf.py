@@ -155,7 +155,7 @@ def test_structure_from_the_urdf_numbers(tmp_path):
     assert base.parent == -1 and base.pos == pytest.approx((0.1, -0.2, 0.05))
     l2 = arm.bodies[2]
     assert l2.mass == pytest.approx(1.5 + 0.7, rel=1e-15)
-    assert [p.name for p in l2.parts] == ["tool"]
+    assert [p.name for p in l2.parts] == ["l2", "tool"]  # every link of the body, its own mass and CoM kept
     # the tool's centre of mass, in l2's frame: origin (0.3, 0, 0), rotated by pi/2 about y, com (0.02, 0, 0)
     com_tool = np.array([0.3, 0, 0]) + rpy_to_mat((0, math.pi / 2, 0)) @ np.array([0.02, 0, 0])
     com_l2 = rpy_to_mat((0, 0.4, 0)) @ np.zeros(3) + np.array([0.15, 0, 0.01])

@@ -29,11 +29,11 @@ load convention: a load is the wrench the environment exerts ON the arm, in worl
   gives tau_eq = (-0.115, -0.295) N*m, the lecture's J^T f. Entering 0,-1,0 gives the opposite."""
 
 LOAD_HELP = ("a force (and couple) ON the arm, world axes: point PX,PY,PZ in the frame of BODY (a body, CAD part "
-             "or site; 'com' = its centre of mass) in --length-unit, force N, couple N*<length-unit>; repeatable. "
+             "or site; 'com' = its centre of mass: a part's or link's own, also when merged into a body) in --length-unit, force N, couple N*<length-unit>; repeatable. "
              "The sweep's form BODY:FX,FY,FZ[,MX,MY,MZ][@PX,PY,PZ] is accepted too")
 PAYLOAD_HELP = ("a payload mass (kg) at a point of BODY (in --length-unit, its frame): its weight, mass x the "
                 "model's gravity, acts there (nothing with --no-gravity); repeatable. BODY:MASS[@PX,PY,PZ] is "
-                "accepted too (at the centre of mass without a point)")
+                "accepted too (at the centre of mass without a point: that part's or link's own)")
 
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 

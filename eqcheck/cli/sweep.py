@@ -45,8 +45,9 @@ poses:
 
 loads (world axes; points in the frame of BODY, a body, CAD part or site name):
   --load BODY:PX,PY,PZ:FX,FY,FZ[:MX,MY,MZ]     a force (N) and couple (N*<length unit>) in every
-  --load BODY:FX,FY,FZ[,MX,MY,MZ][@PX,PY,PZ]   pose (point 'com' or no @point: the body's centre
-                                              of mass); repeatable
+  --load BODY:FX,FY,FZ[,MX,MY,MZ][@PX,PY,PZ]   pose (point 'com' or no @point: the centre of mass
+                                              of that part or link itself; a site's or massless
+                                              frame's origin); repeatable
   --payload BODY:PX,PY,PZ:M0:M1:DM             a payload mass range in kg (both ends included), its
   --payload BODY:M0:M1:DM[@PX,PY,PZ]           weight m * gravity at the point: one more sweep
                                               dimension; BODY:M[@P] or BODY:P:M is one mass
@@ -286,7 +287,7 @@ def _sweep(args, mapper) -> int:
         warnings.append(reach_warning(arm, body, point, where=f"--load {text}", length_unit=args.length_unit))
         loads.append(resolve_load(arm, body_or_part=body, point=point, force=force, moment=moment))
         load_specs.append({"body": body, "point": None if point is None else list(point), "force": list(force),
-                           "moment": list(moment)})
+                           "moment": list(moment), "at": "point" if point is not None else arm.default_point(body).of})
     payload = None
     if args.payload:
         body, point, masses = parse_payload(args.payload, arm, length_unit=args.length_unit)

@@ -8,7 +8,7 @@ import string
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from eqcheck.models.arm import PRISMATIC
+from eqcheck.models.arm import BODY_COM, OWN_COM, PRISMATIC
 from eqcheck.models.errors import InputError
 
 if TYPE_CHECKING:
@@ -51,6 +51,24 @@ def load_names(case_notes, loads, specs=()) -> list[str]:
             nm += 1
             names.append(f"M{nm}")
     return names
+
+
+def com_text(arm, name: str) -> str:
+    """Where a load or payload on ``name`` without a point acts, in words (`ArmModel.default_point`): the named
+    part's or link's own centre of mass ('its own centre of mass (not body L1's, which includes M2)'), a body's
+    combined one, or the origin of a frame without mass."""
+    at = arm.default_point(name)
+    body = arm.bodies[at.body]
+    others = [p.name for p in body.parts if p.mass > 0 and p.name != name]
+    if at.of == OWN_COM:
+        if not others:
+            return "its centre of mass" if name == body.name else f"its own centre of mass (in body {body.name})"
+        return f"its own centre of mass (not body {body.name}'s, which includes {', '.join(others)})"
+    if at.of == BODY_COM:
+        if others:
+            return f"the centre of mass of body {body.name} (of {', '.join(others)}: {name} has no mass of its own)"
+        return "its centre of mass"
+    return "its origin (a frame without mass has no centre of mass)"
 
 
 def is_prismatic(arm) -> list[bool]:

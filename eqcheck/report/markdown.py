@@ -17,6 +17,7 @@ from .format import (
     DRIFT_FLOOR_SHARE,
     ROUNDOFF_REL,
     clean_zero,
+    com_text,
     display_path,
     fdiff,
     fdrift,
@@ -313,7 +314,7 @@ def _case_section(e: Entry, v: CaseView, r, figures: Figures, C, M, cid: CaseId)
         out += [f"| load | on | point ({v.length_unit}, its frame) | force (N, world) | moment (N*{v.length_unit}, world) |",
                 "|---|---|---|---|---|"]
         for k, (spec, ld) in enumerate(zip(r.case.loads, r.loads)):
-            pt = "centre of mass" if v.point[k] is None else "(" + ", ".join(fq(x) for x in v.point[k]) + ")"
+            pt = com_text(r.arm, spec.body) if v.point[k] is None else "(" + ", ".join(fq(x) for x in v.point[k]) + ")"
             f = "(" + ", ".join(fq(x) for x in ld.force) + ")"
             m = "(" + ", ".join(fq(x / sc.length) for x in ld.moment) + ")"
             on = md.text(spec.body) + ("" if spec.kind == "force" else f" (payload {fq(spec.mass)} kg: its weight)")
@@ -405,7 +406,8 @@ def _singularity_lines(r, v: CaseView) -> list[str]:
     from eqcheck.analysis.singularity import analyse
 
     points = [(f"{v.load_names[k]}'s point ({r.case.loads[k].body})" if r.case.loads[k].point is not None else
-               f"{v.load_names[k]}'s body ({r.case.loads[k].body}, at its centre of mass)", ld.body, ld.point)
+               f"{v.load_names[k]}'s point on {r.case.loads[k].body}, {com_text(r.arm, r.case.loads[k].body)}",
+               ld.body, ld.point)
               for k, ld in enumerate(r.loads)]
     if not points:
         last = len(r.arm.bodies) - 1

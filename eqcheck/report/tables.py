@@ -16,7 +16,7 @@ from eqcheck.models.arm import PRISMATIC, REVOLUTE
 from eqcheck.models.scenario import Scenario
 
 from . import words
-from .format import fg, fquantity, joint_units, reasons_in_units, residual_in_units
+from .format import com_text, fg, fquantity, joint_units, reasons_in_units, residual_in_units
 
 __all__ = ["case_table", "torque_table", "singularity_flags", "display_q", "display_tau", "q_units", "tau_units",
            "horizon_peaks"]
@@ -128,7 +128,7 @@ def load_lines(sc: Scenario, r) -> list[str]:
     out = []
     L, lu = sc.length, sc.length_unit
     for spec, ld in zip(r.case.loads, r.loads):
-        where = ("at its centre of mass" if spec.point is None else
+        where = (f"at {com_text(r.arm, spec.body)}" if spec.point is None else
                  f"at {fquantity([x / L for x in spec.point], lu)} (its frame)")
         if spec.kind == "payload":
             weight = "no weight (gravity off)" if not any(ld.force) else f"weight {fquantity(ld.force, 'N', 4)}"

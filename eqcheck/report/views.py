@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -184,8 +185,12 @@ def case_view(sc: Scenario, r, notes: Notes | None) -> CaseView:
     mj = disp_tau(r.tau_mujoco, pri, L)
     grav = disp_tau(tau_eq_jacobian(arm, q, (), gravity=True) if case.gravity else np.zeros(nq), pri, L)
     load = disp_tau(tau_eq_jacobian(arm, q, r.loads, gravity=False) if r.loads else np.zeros(nq), pri, L)
-    repS = disp_tau(tau_report_S(arm, q, r.loads, gravity=case.gravity, length=L), pri, L)
-    repS_load = disp_tau(tau_report_S(arm, q, r.loads, gravity=False, length=L), pri, L)
+    # the report's method shifts a couple from its point; a free couple given without a point has none to shift
+    # from: it is taken at its body's centre of mass c, where the report's S leaves it alone
+    loads_S = tuple(dataclasses.replace(ld, point=arm.bodies[ld.body].com)
+                    if spec.point is None and not any(ld.force) else ld for spec, ld in zip(case.loads, r.loads))
+    repS = disp_tau(tau_report_S(arm, q, loads_S, gravity=case.gravity, length=L), pri, L)
+    repS_load = disp_tau(tau_report_S(arm, q, loads_S, gravity=False, length=L), pri, L)
     scale_disp = disp_tau(r.tau_scale, pri, L)
     scale = max([abs(x) for x in scale_disp] + [0.0])
     decimals = 4 if scale <= 0 else int(np.clip(7 - math.floor(math.log10(scale)), 0, 9))
