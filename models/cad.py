@@ -169,7 +169,7 @@ def read_part(r: Reader, u: Units) -> Part:
             raise r.error("inertia", f"a massless part (mass = 0) must have zero inertia, got {fmt(list(moments))} "
                                      f"with products {fmt(list(products))}")
         return Part(name, 0.0, com, inertia, _shape(r.sub("shape", None), u), r.path)
-    problem = inertia_problem(inertia)
+    problem = inertia_problem(inertia, semidefinite=True)  # a point mass or rod: its body is checked when assembled
     if problem:
         raise r.error("inertia", f"inertia {fmt(list(moments))} with products {fmt(list(products))} {problem}")
     return Part(name, mass, com, inertia, _shape(r.sub("shape", None), u), r.path)

@@ -59,6 +59,12 @@ def build_spec(arm: ArmModel, *, timestep: float = 0.001) -> mujoco.MjSpec:
         sb.ipos = list(b.com)
         if _massless(b):  # a frame fixed to its parent (a reference part, a URDF link without <inertial>)
             sb.inertia = [0.0, 0.0, 0.0]  # (fullinertia refuses the zero matrix; a massless fixed body is fine)
+        elif np.linalg.eigvalsh(np.asarray(b.inertia, float))[0] <= 0:  # a point mass or rod (fullinertia refuses
+            # it); only a fixed body can be one (a moving body's is checked on reading): its principal axes
+            moments, axes = np.linalg.eigh(np.asarray(b.inertia, float))
+            axes[:, 2] *= np.sign(np.linalg.det(axes))  # a rotation
+            sb.inertia = [max(float(x), 0.0) for x in moments]
+            sb.iquat = list(mat_to_quat(axes))
         else:
             inertia = np.asarray(b.inertia)
             sb.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2],

@@ -685,7 +685,7 @@ def _mass_properties(df: DataFile, s: Entry) -> tuple[float, np.ndarray, np.ndar
         raise _err(df, s.get("mass").line, f"{s.label} {s.id!r}: mass must be positive (or mass, CoM, MoI and PoI "
                                            f"all 0 for a massless reference part), got mass {mass!r}")
     inertia = inertia_matrix(moi, poi)
-    problem = inertia_problem(inertia)
+    problem = inertia_problem(inertia, semidefinite=True)  # a point mass: its body is checked by the CAD reader
     if problem:
         raise _err(df, s.get("MoI").line, f"{s.label} {s.id!r}: the inertia (MoI {list(moi)}, PoI {list(poi)}, "
                                           f"SI) {problem}")

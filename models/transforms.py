@@ -116,10 +116,13 @@ def inertia_matrix(moments, products=(0.0, 0.0, 0.0)) -> np.ndarray:
     return np.array([[ixx, ixy, izx], [ixy, iyy, iyz], [izx, iyz, izz]], float)
 
 
-def inertia_problem(inertia, *, rtol: float = 1e-9) -> str | None:
+def inertia_problem(inertia, *, rtol: float = 1e-9, semidefinite: bool = False) -> str | None:
     """Why an inertia matrix about the centre of mass is not physical, or None.
 
-    It must be symmetric, positive definite, and its principal moments must satisfy
+    It must be symmetric, positive definite (``semidefinite``: positive semi-definite,
+    i.e. a point mass (all zero) or a thin rod (one zero moment) is accepted: physical,
+    though only a body whose COMBINED inertia is positive definite can move in MuJoCo,
+    `eqcheck.models.bounds.check_body_mass`), and its principal moments must satisfy
     the triangle inequality I1 + I2 >= I3 (a real mass distribution), up to ``rtol``
     relative to the largest moment.
     """
@@ -130,7 +133,10 @@ def inertia_problem(inertia, *, rtol: float = 1e-9) -> str | None:
     if np.max(np.abs(i - i.T)) > rtol * scale:
         return "is not symmetric"
     ev = np.linalg.eigvalsh(0.5 * (i + i.T))
-    if ev[0] <= 0:
+    if semidefinite:
+        if ev[0] < -rtol * scale:
+            return f"is not positive semi-definite (principal moments {ev.tolist()})"
+    elif ev[0] <= 0:
         return f"is not positive definite (principal moments {ev.tolist()})"
     if ev[0] + ev[1] < ev[2] * (1 - rtol) - rtol * scale:
         return (

@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from eqcheck.models.arm import PRISMATIC, REVOLUTE, ArmModel, Body, Geometry, Joint, Motor, PartFrame
-from eqcheck.models.bounds import check_arm
+from eqcheck.models.bounds import check_arm, check_body_mass
 from eqcheck.models.errors import InputError, fmt, not_a_file
 from eqcheck.models.transforms import as_tuple, combine_inertials, inertia_problem, mat_to_quat, unit_vector
 
@@ -149,7 +149,7 @@ class _Reader:
             tensor = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
                                [v["ixz"], v["iyz"], v["izz"]]])
             if mass > 0:
-                problem = inertia_problem(tensor)
+                problem = inertia_problem(tensor, semidefinite=True)  # a point mass or rod: fine where merged
                 if problem:
                     raise self.error(f"{w} inertia", f"{[v[k] for k in v]} (ixx ixy ixz iyy iyz izz) {problem}")
             elif np.any(tensor != 0):
@@ -348,6 +348,12 @@ def _assemble(r: _Reader, name: str, links, incoming, order) -> ArmModel:
                                 frictionloss=j.friction)]
         recs[b] = rec
     merged = _merge_massless(r, recs, incoming)
+    for b, rec in recs.items():  # a link's inertia may be a point mass or a rod; a moving body's must not be
+        if rec.joints and rec.mass > 0:
+            fixed = [f.name for f in rec.frames if f.name != b]
+            with_ = f" with the links fixed to it {fixed}" if fixed else ""
+            check_body_mass(r.file, f"link {b!r} inertial", rec.mass, rec.inertia,
+                            f"link {b!r}{with_}, moved by joint {rec.joints[-1].name!r},")
     bodies, index = [], {}
     for b, rec in recs.items():
         index[b] = len(bodies)

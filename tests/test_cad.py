@@ -247,8 +247,10 @@ MALFORMED = [
                                      "mass = 0\ninertia = [0, 0, 0]"), "part[3].mass", "mjMINVAL"),
     ("nan mass", _mutate("mass = 200", "mass = nan"), "part[2].mass", "finite"),
     ("inf com", _mutate("com = [250, 0, 0]", "com = [inf, 0, 0]"), "part[2].com[0]", "finite"),
-    ("not positive definite", _mutate("inertia = [1e4, 4e6, 4e6]", "inertia = [-1e4, 4e6, 4e6]"),
-     "part[2].inertia", "positive definite"),
+    ("not positive semi-definite", _mutate("inertia = [1e4, 4e6, 4e6]", "inertia = [-1e4, 4e6, 4e6]"),
+     "part[2].inertia", "positive semi-definite"),
+    ("point mass moving alone", _mutate("inertia = [1e4, 3e6, 3e6]", "inertia = [0, 0, 0]"),
+     "part[3].inertia", "mjMINVAL"),  # a point mass is physical, but a moving body needs a positive definite one
     ("triangle inequality", _mutate("inertia = [1e4, 4e6, 4e6]", "inertia = [1e4, 1e4, 4e6]"),
      "part[2].inertia", "triangle inequality"),
     ("duplicate part", _mutate('name = "link2"', 'name = "link1"'), "part[3].name", "duplicate part"),

@@ -1,6 +1,7 @@
 """Real published arms from their URDFs (PyPI 'example-robot-data', test extra; read from the installed
 package, never copied here): Universal Robots UR5 and UR10, Kinova Jaco 2 (continuous joints), UFactory
-xArm 7, Unitree Z1, Franka Emika Panda (fingers locked: its mimic finger joint is refused as such).
+xArm 7, Unitree Z1, Franka Emika Panda (fingers locked: its mimic finger joint is refused as such), PAL
+Talos' left arm and the SO-101 (point-mass links, zero inertia, on fixed joints).
 
 At random poses within the limits, with a load at a point of the last link, tau_eq (both methods)
 agrees with Pinocchio built from the same URDF (computeGeneralizedGravity minus J^T w with Pinocchio's
@@ -48,6 +49,10 @@ ARMS = {  # maker: (file under robots/, the last link that carries the load)
     "xarm7": ("xarm_description/urdf/xarm7.urdf", "link7"),
     "unitree-z1": ("z1_description/urdf/z1.urdf", "link06"),
     "panda": ("panda_description/urdf/panda.urdf", "panda_link7"),
+    # point masses (mass, zero inertia) on fixed joints, merged into moving links: PAL Talos' force-torque sensor,
+    # the SO-101's gripper frame (1e-9 kg)
+    "talos-left-arm": ("talos_data/robots/talos_left_arm.urdf", "wrist_left_ft_link"),
+    "so101": ("so_arm_description/urdf/so101.urdf", "gripper_frame_link"),
 }
 
 
