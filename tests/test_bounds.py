@@ -250,7 +250,7 @@ URDF = """<robot name="r"><link name="world"/>
 
 
 @pytest.mark.parametrize("mass,com,field,needle", [
-    ("1e-300", "0 0 0", "body 'a'.mass", "below MuJoCo's mjMINVAL"),
+    ("1e-300", "0 0 0", "link 'a' inertial.mass", "below MuJoCo's mjMINVAL"),  # named by its link
     ("1e300", "0 0 0", "body 'a'.mass", "|mass|"),
     ("1", "1e300 0 0", "body 'a'.com[0]", "|length|"),
 ])
