@@ -167,6 +167,9 @@ class ArmModel:
     gravity: Vec3 = (0.0, 0.0, -9.81)
     source: str = ""
     notes: tuple[str, ...] = field(default=(), compare=False)
+    # notes about the model's gravity that hold only while gravity is on (URDF's implied ROS convention): a case
+    # checked with gravity off does not show them
+    gravity_notes: tuple[str, ...] = field(default=(), compare=False)
     # names the file defines that are no frame of any body, with why (e.g. a massless URDF link merged into the
     # link it moves: it turns with its own joint only, so none of its points is fixed in a simulated body)
     gone: tuple[tuple[str, str], ...] = field(default=(), compare=False)

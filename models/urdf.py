@@ -387,9 +387,9 @@ def _assemble(r: _Reader, name: str, links, incoming, order) -> ArmModel:
     unrated = [j.name for j in moving if j.effort is None]
     if unrated:
         notes.append(f"joints without <limit effort> (unrated motors): {unrated}")
-    notes.append(f"gravity {list(GRAVITY)} m/s^2 along the root link's z axis (the ROS convention)")
+    gravity_note = f"gravity {list(GRAVITY)} m/s^2 along the root link's z axis (the ROS convention)"
     arm = ArmModel(name=name, bodies=tuple(bodies), motors=motors, gravity=GRAVITY, source=r.file,
-                   notes=tuple(notes), gone=tuple(gone))
+                   notes=tuple(notes), gone=tuple(gone), gravity_notes=(gravity_note,))
     check_arm(arm, r.file)  # every number within its bound, as for the other formats
     return arm
 

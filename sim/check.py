@@ -354,6 +354,8 @@ def prepare_cases(cases, arm: ArmModel, cm: CheckModel) -> list[_Prepared]:
         for i, k in enumerate(ks):
             tau_mj, M, xfrc, load_xfrc = mj[i]
             notes = list(cm.notes) + list(cases[k].notes)
+            if cases[k].gravity:  # what the model says of its gravity, after what reading it found (arm.notes)
+                notes[len(arm.notes):len(arm.notes)] = arm.gravity_notes
             moved = np.flatnonzero(Q[i] != np.asarray(cases[k].q, float))
             if moved.size:
                 notes.append("q0 of " + ", ".join(f"{arm.joints[j].name} ({cases[k].q[j]:.17g} rad)" for j in moved)

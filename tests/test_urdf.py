@@ -370,3 +370,24 @@ def test_bad_urdf_on_the_cli_one_line_exit_2(tmp_path):
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and "j5" in lines[0] and "floating" in lines[0]
     assert not (tmp_path / "x.xml").exists()
+
+
+def test_gravity_convention_note_only_for_cases_with_gravity(tmp_path):
+    """URDF's implied gravity (ROS convention) is a note of the cases that have gravity; a case with
+    gravity = false says nothing of it (QA: it said 'gravity [0, 0, -9.81] ... along the root link's z axis')."""
+    write(tmp_path, "arm.urdf", ARM)
+    sc = write(tmp_path, "sc.toml", """
+        model = "arm.urdf"
+        [[case]]
+        name = "off"
+        q = [0.1, 0.2, 0.05, 0.3]
+        gravity = false
+        [[case]]
+        name = "on"
+        q = [0.1, 0.2, 0.05, 0.3]
+        """)
+    off, on = analytic_only(load_scenario(sc))
+    assert not [n for n in off.notes if "gravity" in n and "ROS" in n], off.notes
+    assert [n for n in on.notes if "ROS convention" in n and "-9.81" in n], on.notes  # negative control
+    # the other notes stay, in the same order
+    assert [n for n in on.notes if "ROS" not in n] == list(off.notes)
