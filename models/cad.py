@@ -52,6 +52,7 @@ class Units:
     length_name: str = "m"
     angle_name: str = "rad"
     mass_name: str = "kg"
+    inertia_name: str = "kg*m^2"
 
 
 @dataclass(frozen=True)
@@ -97,15 +98,16 @@ def read_units(file: str, r: Reader | None) -> Units:
     mass, mname = one("mass", "mass", "kg")
     angle, aname = one("angle", "angle", "rad")
     force, fname = one("force", "force", "N")
+    iname = r.string("inertia", f"{mname}*{lname}^2")
     try:
-        inertia = units.inertia_factor(r.string("inertia", f"{mname}*{lname}^2"))
+        inertia = units.inertia_factor(iname)
     except ValueError as e:
         raise r.error("inertia", str(e)) from None
     try:
         torque = units.torque_factor(r.string("torque", f"N*{lname}"))
     except ValueError as e:
         raise r.error("torque", str(e)) from None
-    return Units(length, mass, angle, inertia, torque, force, lname, aname, mname)
+    return Units(length, mass, angle, inertia, torque, force, lname, aname, mname, iname)
 
 
 def file_units(path: str | Path) -> Units:
@@ -169,7 +171,9 @@ def read_part(r: Reader, u: Units) -> Part:
             raise r.error("inertia", f"a massless part (mass = 0) must have zero inertia, got {fmt(list(moments))} "
                                      f"with products {fmt(list(products))}")
         return Part(name, 0.0, com, inertia, _shape(r.sub("shape", None), u), r.path)
-    problem = inertia_problem(inertia, semidefinite=True)  # a point mass or rod: its body is checked when assembled
+    # tested in the file's units (the tests are scale-free), so the message shows the user's numbers; a point mass or
+    # rod is physical: its body is checked when assembled
+    problem = inertia_problem(inertia_matrix(moments, products), semidefinite=True, unit=u.inertia_name)
     if problem:
         raise r.error("inertia", f"inertia {fmt(list(moments))} with products {fmt(list(products))} {problem}")
     return Part(name, mass, com, inertia, _shape(r.sub("shape", None), u), r.path)

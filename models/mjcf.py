@@ -9,6 +9,7 @@ geoms that never collide, named sites at the joint frames and centres of mass.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import mujoco
@@ -289,12 +290,16 @@ def refusals(model: mujoco.MjModel, source: str = "") -> None:
                                                      "and are not part of the statics; set it to 0")
 
 
-def _fold_reference(pos, quat, joints, refs, body: str, source: str):
-    """The body frame at q = 0 from MuJoCo's frame at qpos = qpos0 (the XML geometry), see `arm_from_mjmodel`."""
+def _fold_reference(pos, quat, joints, refs, body: str, source: str, degree: bool | None = None):
+    """The body frame at q = 0 from MuJoCo's frame at qpos = qpos0 (the XML geometry), see `arm_from_mjmodel`.
+    ``degree``: the file's <compiler angle> is degree (True), radian (False) or unknown (None), for messages."""
     if len(refs) > 1 and any(r != 0.0 for r in refs[1:]):
         k = next(i for i, r in enumerate(refs) if i > 0 and r != 0.0)
+        r = refs[k]  # compiled: rad or m; shown in the file's own angle unit when known
+        value = (f"{r:.6g} m" if joints[k].kind != REVOLUTE else f"{math.degrees(r):.6g} deg" if degree
+                 else f"{r:.6g} rad" if degree is not None else f"{r:.6g} rad = {math.degrees(r):.6g} deg")
         raise InputError(source, f"joint {joints[k].name!r} (body {body!r})",
-                         f"reference position ref = {refs[k]!r} on the body's joint number {k + 1}: a reference "
+                         f"reference position ref = {value} on the body's joint number {k + 1}: a reference "
                          "offset is represented only on a body's first joint (put the joint in a body of its own)")
     if not refs or refs[0] == 0.0:
         return pos, quat
@@ -309,7 +314,7 @@ def _fold_reference(pos, quat, joints, refs, body: str, source: str):
     return tuple(float(x) for x in t0 - r * (R0 @ axis)), tuple(float(x) for x in quat)
 
 
-def arm_from_mjmodel(model: mujoco.MjModel, *, source: str = "", notes=()) -> ArmModel:
+def arm_from_mjmodel(model: mujoco.MjModel, *, source: str = "", notes=(), degree: bool | None = None) -> ArmModel:
     """Derive the internal description from a compiled MuJoCo model.
 
     Every body below the world becomes a `Body` (same order, same names); hinge
@@ -321,7 +326,8 @@ def arm_from_mjmodel(model: mujoco.MjModel, *, source: str = "", notes=()) -> Ar
     ``ref``); the `ArmModel`'s are at q = 0, so a body whose first joint has a
     reference r is placed at its XML frame moved by -r along that joint (a
     reference on a later joint of a multi-joint body is refused). Gravity is
-    ``option gravity``, or zero when ``<flag gravity="disable"/>``.
+    ``option gravity``, or zero when ``<flag gravity="disable"/>``. ``degree``: whether
+    the file's angles are in degrees (``<compiler angle>``), for messages; None: unknown.
     """
     refusals(model, source)
     obj = mujoco.mjtObj
@@ -349,7 +355,8 @@ def arm_from_mjmodel(model: mujoco.MjModel, *, source: str = "", notes=()) -> Ar
             ))
             refs.append(float(model.qpos0[model.jnt_qposadr[ji]]))
         pos, quat = _fold_reference(tuple(float(x) for x in model.body_pos[bi]),
-                                    tuple(float(x) for x in model.body_quat[bi]), joints, refs, bname, source)
+                                    tuple(float(x) for x in model.body_quat[bi]), joints, refs, bname, source,
+                                    degree)
         for j, r in zip(joints, refs):
             if r != 0.0:
                 notes.append(f"joint {j.name} has reference position {r!r} {j.unit}: its XML geometry is the pose "
@@ -496,8 +503,9 @@ def arm_from_mjcf(path: str | Path) -> ArmModel:
     from eqcheck.models.bounds import check_arm
 
     notes: list[str] = []
-    model = compile_spec(read_mjcf_spec(path, notes=notes), path)
-    arm = arm_from_mjmodel(model, source=str(path), notes=notes)
+    spec = read_mjcf_spec(path, notes=notes)
+    model = compile_spec(spec, path)
+    arm = arm_from_mjmodel(model, source=str(path), notes=notes, degree=bool(spec.compiler.degree))
     check_arm(arm, str(path))
     return arm
 

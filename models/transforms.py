@@ -116,7 +116,7 @@ def inertia_matrix(moments, products=(0.0, 0.0, 0.0)) -> np.ndarray:
     return np.array([[ixx, ixy, izx], [ixy, iyy, iyz], [izx, iyz, izz]], float)
 
 
-def inertia_problem(inertia, *, rtol: float = 1e-9, semidefinite: bool = False) -> str | None:
+def inertia_problem(inertia, *, rtol: float = 1e-9, semidefinite: bool = False, unit: str = "") -> str | None:
     """Why an inertia matrix about the centre of mass is not physical, or None.
 
     It must be symmetric, positive definite (``semidefinite``: positive semi-definite,
@@ -124,8 +124,11 @@ def inertia_problem(inertia, *, rtol: float = 1e-9, semidefinite: bool = False) 
     though only a body whose COMBINED inertia is positive definite can move in MuJoCo,
     `eqcheck.models.bounds.check_body_mass`), and its principal moments must satisfy
     the triangle inequality I1 + I2 >= I3 (a real mass distribution), up to ``rtol``
-    relative to the largest moment.
+    relative to the largest moment. The tests are scale-free: give ``inertia`` in the
+    file's own units and name them in ``unit`` (e.g. 'g*mm^2'), so that the message
+    shows the user's numbers.
     """
+    u = f" {unit}" if unit else ""
     i = np.asarray(inertia, float)
     if i.shape != (3, 3) or not np.all(np.isfinite(i)):
         return "must be a finite 3 x 3 matrix"
@@ -135,15 +138,20 @@ def inertia_problem(inertia, *, rtol: float = 1e-9, semidefinite: bool = False) 
     ev = np.linalg.eigvalsh(0.5 * (i + i.T))
     if semidefinite:
         if ev[0] < -rtol * scale:
-            return f"is not positive semi-definite (principal moments {ev.tolist()})"
+            return f"is not positive semi-definite (principal moments {_moments(ev)}{u})"
     elif ev[0] <= 0:
-        return f"is not positive definite (principal moments {ev.tolist()})"
+        return f"is not positive definite (principal moments {_moments(ev)}{u})"
     if ev[0] + ev[1] < ev[2] * (1 - rtol) - rtol * scale:
         return (
             f"violates the triangle inequality: principal moments {ev[0]:.6g} + {ev[1]:.6g} "
-            f"< {ev[2]:.6g}"
+            f"< {ev[2]:.6g}{u}"
         )
     return None
+
+
+def _moments(ev) -> str:
+    """Principal moments as short text: [-1e+04, 4e+06, 4e+06] (6 significant digits)."""
+    return "[" + ", ".join(f"{float(x):.6g}" for x in ev) + "]"
 
 
 def as_tuple(v) -> tuple[float, ...]:

@@ -151,7 +151,7 @@ def test_ref_on_hinges_and_a_slide_in_a_chain_holds(tmp_path):
 def test_ref_on_a_second_joint_of_a_body_is_refused(tmp_path):
     path = write(tmp_path, "ref2.xml", REF.replace('<joint name="h4" axis="0 0 1"/>',
                                                    '<joint name="h4" axis="0 0 1" ref="0.1"/>'))
-    with pytest.raises(InputError, match=r"joint 'h4' \(body 'd'\).*ref = 0.1 on the body's joint number 2"):
+    with pytest.raises(InputError, match=r"joint 'h4' \(body 'd'\).*ref = 0.1 rad on the body's joint number 2"):
         load_arm(path)
 
 
