@@ -246,6 +246,11 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
         model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
         notes.append("the model disables actuation (<flag actuation=\"disable\"/>): enabled for the check, "
                      "whose motors apply the holding torques")
+    if model.opt.disableactuator:  # a bit per actuator group: its actuators apply no force
+        groups = [g for g in range(31) if model.opt.disableactuator >> g & 1]
+        model.opt.disableactuator = 0
+        notes.append(f"the model disables actuator groups {groups} (actuatorgroupdisable): enabled for the check, "
+                     "whose motors apply the holding torques")
     for label, note in _held_by(model):
         switch_off(label, note)
     model.opt.density, model.opt.viscosity, model.opt.wind = 0.0, 0.0, np.zeros(3)  # no fluid forces (noted above)

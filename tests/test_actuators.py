@@ -153,6 +153,17 @@ def test_plugin_actuator_runs_as_a_torque_motor(tmp_path, extension, actuator):
     assert cm.model.nplugin == 0 and cm.model.na == 0 and list(cm.model.actuator_plugin) == [-1]
 
 
+def test_disabled_actuator_groups_are_enabled_with_a_note(tmp_path):
+    """actuatorgroupdisable: as written the motor of group 2 applies nothing (the rod falls: the control); in
+    the check its group is enabled, tau_eq holds, a 1 % wrong claim fails, and the note says so."""
+    s = rod(tmp_path, '<motor name="m1" joint="j1" group="2"/>', extension='<option actuatorgroupdisable="0 2"/>')
+    assert held(tmp_path / "m.xml", TAU) > 0.1, "control: a disabled group applies no force"
+    r = check(s, claimed=[1.01 * TAU])
+    assert r.passed and not r.claimed.passed and r.claimed.verdict.max_drift > r.case.tolerance
+    assert "the model disables actuator groups [0, 2] (actuatorgroupdisable): enabled for the check" in " ".join(r.notes)
+    assert not [n for n in check(rod(tmp_path, '<motor name="m1" joint="j1" group="2"/>')).notes if "group" in n]
+
+
 def test_a_plugin_the_check_cannot_remove_is_one_line(tmp_path, monkeypatch, capsys):
     """If MuJoCo cannot compile the model once the plugin is off, the check refuses it naming the actuator and
     the plugin (exit 2), never runs it as written."""
