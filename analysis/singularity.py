@@ -29,7 +29,7 @@ from eqcheck.analysis.kinematics import (
 )
 from eqcheck.models.arm import ArmModel
 
-__all__ = ["SingularityReport", "analyse", "describe_wrench", "singular_inertia"]
+__all__ = ["SingularityReport", "analyse", "describe_wrench", "first_singular_inertia", "singular_inertia"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -159,3 +159,24 @@ def singular_inertia(M: np.ndarray, joint_names) -> str | None:
     return (f"the joint-space inertia matrix is singular at this pose (eigenvalues {lam[0]:.3g} to {lam[-1]:.3g}): "
             f"a motion of joints {joints} moves no mass (a body's joints aligned, e.g. massless wrist links at a "
             "gimbal lock), so the drift is undetermined; check a pose away from it")
+
+
+def first_singular_inertia(Ms: np.ndarray, joint_names) -> tuple[int, str] | None:
+    """(index, `singular_inertia` message) of the first singular matrix of a stack Ms (n x nq x nq), or None.
+
+    One eigen-decomposition of the whole stack (numpy runs the same LAPACK routine on each
+    matrix: the same eigenvalues as one at a time); the message of a singular one is
+    `singular_inertia`'s own.
+    """
+    Ms = np.asarray(Ms, float)
+    if not len(Ms):
+        return None
+    if not Ms.shape[-1]:
+        return None
+    lam = np.linalg.eigh(Ms)[0]
+    for k in np.flatnonzero(~(lam[:, 0] > 1e-12 * lam[:, -1])):
+        text = singular_inertia(Ms[k], joint_names)
+        if text:
+            return int(k), text
+    return None
+

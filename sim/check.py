@@ -21,7 +21,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from eqcheck.analysis.singularity import singular_inertia
+from eqcheck.analysis.singularity import first_singular_inertia
 from eqcheck.analysis.statics import tau_eq_jacobian, tau_eq_recursive
 from eqcheck.analysis.wrench import Load, LoadBatch, resolve_load
 from eqcheck.models.arm import PRISMATIC, ArmModel
@@ -327,23 +327,23 @@ def prepare_cases(cases, arm: ArmModel, cm: CheckModel) -> list[_Prepared]:
         data = mujoco.MjData(model)
         names, body_id = cm.names, cm.names.body_id  # arm <-> MuJoCo by name: orders may differ
         mj = []
-        for k, q in zip(ks, Q):
-            loads = loads_all[k]
-            mujoco.mj_resetData(model, data)
-            data.qpos[:] = names.qpos(q)
-            with mujoco_warnings.captured():  # a singular M warns (refused below): not on stderr, no MUJOCO_LOG.TXT
+        with mujoco_warnings.captured():  # a singular M warns (refused below): not on stderr, no MUJOCO_LOG.TXT
+            for k, q in zip(ks, Q):
+                loads = loads_all[k]
+                mujoco.mj_resetData(model, data)
+                data.qpos[:] = names.qpos(q)
                 mujoco.mj_inverse(model, data)
-            tau_mj = names.joint_v(data.qfrc_inverse - generalized_load(model, data, loads, body_id=body_id))
-            M = np.zeros((model.nv, model.nv))
-            mujoco.mj_fullM(model, data, M)
-            M = names.joint_matrix(M)
-            singular = singular_inertia(M, arm.joint_names)
-            if singular:
-                raise InputError(arm.source, f"case {cases[k].name!r} q", singular)
-            xfrc = xfrc_applied(model, data, loads, body_id=body_id)
-            load_xfrc = np.array([xfrc_applied(model, data, (ld,), body_id=body_id)[body_id[ld.body]]
-                                  for ld in loads]).reshape(nl, 6)
-            mj.append((tau_mj, M, xfrc, load_xfrc))
+                tau_mj = names.joint_v(data.qfrc_inverse - generalized_load(model, data, loads, body_id=body_id))
+                M = np.zeros((model.nv, model.nv))
+                mujoco.mj_fullM(model, data, M)
+                M = names.joint_matrix(M)
+                xfrc = xfrc_applied(model, data, loads, body_id=body_id)
+                load_xfrc = np.array([xfrc_applied(model, data, (ld,), body_id=body_id)[body_id[ld.body]]
+                                      for ld in loads]).reshape(nl, 6)
+                mj.append((tau_mj, M, xfrc, load_xfrc))
+        singular = first_singular_inertia(np.array([m[1] for m in mj]).reshape(n, arm.nq, arm.nq), arm.joint_names)
+        if singular:  # the first case in order whose M is singular, as `singular_inertia` says it
+            raise InputError(arm.source, f"case {cases[ks[singular[0]]].name!r} q", singular[1])
         load_xfrc_all = np.array([m[3] for m in mj]).reshape(n, nl, 6)
         coms = np.array([arm.bodies[b].com for b in bodies], float).reshape(nl, 3)
         lb_sim = LoadBatch(bodies=lb.bodies, points=np.broadcast_to(coms, (n, nl, 3)),

@@ -11,7 +11,8 @@ the same, and never a laxer verdict.
 * `sim.verdict.judge_batch` (a batch's runs reduced at once) against `judge` run by run;
 * the run table's largest drift per joint (`report.tables.horizon_peaks`, joint by joint) against the window;
 * the arm's derived views and `locate`, kept per arm (`models.arm.ArmModel`), against their definitions; `_vec3`'s
-  shortcut for three finite floats against the checked conversion;
+  shortcut for three finite floats against the checked conversion; the preparation's batched inertia check
+  (`analysis.singularity.first_singular_inertia`) against `singular_inertia` case by case;
 * the check in pipelined batches (`sim.check.PIPELINE_CASES`, a short last one: `pipeline_sizes`) against one batch;
 * the scenario reader's shortcuts (one parse per file's bytes, numbers checked inline) against the slow path.
 """
@@ -401,3 +402,29 @@ def test_pipeline_sizes():
         elif n:
             assert sizes[-1] == rest
     assert pipeline_sizes(4 * P) == [P, P, P, P - T, T]
+
+
+def test_first_singular_inertia_is_the_first_case_singular_inertia_refuses():
+    """The preparation checks every case's joint-space inertia in one eigen-decomposition of the stack
+    (`analysis.singularity.first_singular_inertia`): the same eigenvalues bit for bit as one matrix at a time,
+    and the first case that `singular_inertia` refuses, with its message; negative control: none refused
+    in a regular stack, and a singular case found wherever it is (not only first)."""
+    from eqcheck.analysis.singularity import first_singular_inertia, singular_inertia
+
+    rng = np.random.default_rng(8)
+    for nq in (1, 2, 3, 6):
+        A = rng.normal(size=(40, nq, nq))
+        Ms = A @ np.swapaxes(A, 1, 2) + 1e-3 * np.eye(nq)
+        stacked = np.linalg.eigh(Ms)[0]
+        assert all(np.array_equal(stacked[k], np.linalg.eigh(Ms[k])[0]) for k in range(40))
+        names = [f"j{i}" for i in range(nq)]
+        assert first_singular_inertia(Ms, names) is None
+        assert all(singular_inertia(M, names) is None for M in Ms)
+        for where in (0, 17, 39):
+            bad = Ms.copy()
+            v = rng.normal(size=(nq, 1))
+            bad[where] = v @ v.T if nq > 1 else np.zeros((1, 1))  # rank one (or zero): a motion moving no mass
+            bad[min(where + 5, 39)] = np.zeros((nq, nq))  # a later singular one is not the first
+            got = first_singular_inertia(bad, names)
+            want = next((k, t) for k in range(40) if (t := singular_inertia(bad[k], names)))
+            assert got == want and got[0] == where
