@@ -152,6 +152,11 @@ def test_cad_part_com_is_the_parts_own_not_the_bodys(tmp_path):
         # negative control: the body's combined centre of mass (the old reading) is another load
         combined = mujoco_load_torques(arm, q, "L1", arm.bodies[com.body].com, force)
         assert np.max(np.abs(combined - expected)) > 0.1 * np.max(np.abs(expected))
+    # a com off the weld's rotation axis is turned with the part: M2's (10, 0, 5) mm, turned 30 deg about z
+    off = load_arm(write(tmp_path, "off.toml", CAD.replace("com = [0, 0, 5]", "com = [10, 0, 5]")))
+    c, s = math.cos(math.radians(30)), math.sin(math.radians(30))
+    np.testing.assert_allclose(off.default_point("M2").point, (0.400 + 0.010 * c, 0.010 * s, 0.005), rtol=0,
+                               atol=1e-15)
     # the QA figure: j1 = 13.74 N*m at M2's own centre of mass (12.19 at the combined one)
     loaded = pose_scenario(model, q=Q, loads=[("M2", None, force, (0, 0, 0))])
     assert tau_of(loaded)[0] == pytest.approx(tau_of(pose_scenario(model, q=Q, loads=[
@@ -382,3 +387,14 @@ def test_load_on_a_merged_massless_moving_link_says_why_it_cannot(tmp_path, caps
         sc = pose_scenario(path, q=qv, loads=[(link, p, (1.0, 0.0, -2.0), (0.0, 0.3, 0.0))])
         np.testing.assert_allclose(tau_of(sc), pinocchio_torques(path, arm, qv, [
             (link, p, (1.0, 0.0, -2.0), (0.0, 0.3, 0.0))]), rtol=1e-10, atol=1e-12)
+
+
+def test_sweep_load_and_payload_com_on_a_part(tmp_path, capsys):
+    """The sweep resolves 'com' and a payload without a point the same way (its JSON says which)."""
+    model = write(tmp_path, "cad1.toml", CAD)
+    code = main(["sweep", str(model), "--grid", "j1=30:30:1", "--payload", "M2:1", "--load", "M2:com:0,0,-10",
+                 "--load", "L2:0,0,-1@0,0,0", "--verify", "0", "--json", "-o", str(tmp_path / "out")])
+    out = json.loads(capsys.readouterr().out)
+    assert code in (0, 1)
+    assert out["payload"]["point"] == pytest.approx(list(M2_COM_IN_L1), abs=1e-15) and out["payload"]["at"] == OWN_COM
+    assert [ld["at"] for ld in out["loads"]] == [OWN_COM, "point"]

@@ -295,6 +295,7 @@ def _sweep(args, mapper) -> int:
                                       length_unit=args.length_unit))
         ld = resolve_load(arm, body_or_part=body, point=point, force=(0.0, 0.0, 0.0))
         payload = Payload(ld.body, ld.point, masses, body)
+        payload_at = "point" if point is not None else arm.default_point(body).of
     warnings = [w for w in warnings if w]
     for w in warnings:
         print(f"eqcheck sweep: warning: {w}", file=sys.stderr)
@@ -363,7 +364,7 @@ def _sweep(args, mapper) -> int:
         "gravity": list(arm.gravity),
         "loads": load_specs,
         "payload": None if payload is None else {"body": payload.label, "point": list(payload.point),
-                                                  "masses": list(payload.masses)},
+                                                  "masses": list(payload.masses), "at": payload_at},
         "worst": worst,
         "beyond_capacity": over,
         "verification": [c.to_json() for c in checks],
