@@ -1,8 +1,9 @@
 """The MuJoCo model an equilibrium check runs, with nothing left that could hold the arm.
 
 Joint and tendon limits, contacts, equality constraints, friction loss, springs,
-dampers (of joints and tendons), gravity compensation and fluid forces (density,
-viscosity, wind) can each hold a wrong torque still or slow its drift. They are
+dampers (of joints and tendons), gravity compensation, fluid forces (density,
+viscosity, wind) and MuJoCo's sleeping (a tree at rest stops being simulated) can
+each hold a wrong torque still or slow its drift. They are
 switched off here (and said so in ``notes``): limits, contacts, equalities, friction
 loss, springs and dampers by MuJoCo's disable flags (with both the spring and the
 damper flag set MuJoCo skips every passive force, fluid forces included), and the
@@ -246,6 +247,10 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
         model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
         notes.append("the model disables actuation (<flag actuation=\"disable\"/>): enabled for the check, "
                      "whose motors apply the holding torques")
+    if model.opt.enableflags & int(mujoco.mjtEnableBit.mjENBL_SLEEP):
+        model.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+        switch_off("sleeping", "sleeping (<flag sleep=\"enable\"/>) switched off for the check (a tree put to "
+                               "sleep stops moving: it would freeze a slow drift)")
     if model.opt.disableactuator:  # a bit per actuator group: its actuators apply no force
         groups = [g for g in range(31) if model.opt.disableactuator >> g & 1]
         model.opt.disableactuator = 0

@@ -164,6 +164,21 @@ def test_disabled_actuator_groups_are_enabled_with_a_note(tmp_path):
     assert not [n for n in check(rod(tmp_path, '<motor name="m1" joint="j1" group="2"/>')).notes if "group" in n]
 
 
+def test_sleeping_is_switched_off(tmp_path):
+    """MuJoCo's sleeping freezes a tree whose velocity stays below sleep_tolerance: the rod without a motor,
+    100 % off, stops after a few mrad (the control); the check switches it off and says so, and a 1 % wrong
+    claim fails by its drift."""
+    option = '<option sleep_tolerance="100"><flag sleep="enable"/></option>'
+    rod(tmp_path, "", extension=option)
+    assert held(tmp_path / "m.xml", 0.0, seconds=2.0) < 0.01, "control: the sleeping rod stops drifting"
+    r = check(rod(tmp_path, '<motor name="m1" joint="j1"/>', extension=option), claimed=[1.01 * TAU])
+    assert r.passed and not r.claimed.passed and r.claimed.verdict.max_drift > r.case.tolerance
+    assert "sleeping" in [label for label, _ in r.switched_off]
+    cm = prepare(load_arm(tmp_path / "m.xml"), path=tmp_path / "m.xml")
+    assert not cm.model.opt.enableflags & int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+    assert "sleeping" not in [label for label, _ in check(rod(tmp_path, '<motor name="m1" joint="j1"/>')).switched_off]
+
+
 def test_a_plugin_the_check_cannot_remove_is_one_line(tmp_path, monkeypatch, capsys):
     """If MuJoCo cannot compile the model once the plugin is off, the check refuses it naming the actuator and
     the plugin (exit 2), never runs it as written."""
