@@ -168,3 +168,32 @@ def test_cad_point_mass_welded_to_a_moving_part(tmp_path):
                         'translation = [300, 0, 0]\naxis = [0, 1, 0]')
     with pytest.raises(InputError, match=r"part\[2\]\.inertia.*'weight'.*mjMINVAL"):
         load_arm(write(tmp_path, "alone.toml", alone))
+
+
+def test_simscape_point_mass_solid_welded_to_a_link(tmp_path):
+    """A Simscape solid with mass and MoI = PoI = 0 (a point mass) welded to a moving link is imported; its body
+    gets the mass at the point (parallel axis), and a load 'at its centre of mass' is at the solid's own."""
+    from pathlib import Path
+
+    from eqcheck.models.simscape import write_import
+
+    data = Path(__file__).resolve().parent / "data" / "simscape" / "reference_parts_DataFile.m"
+    text = data.read_text(encoding="utf-8")
+    plain = tmp_path / "plain_DataFile.m"
+    plain.write_text(text, encoding="utf-8")
+    text = text.replace("smiData.Solid(4).mass = 0;  % kg\nsmiData.Solid(4).CoM = [0 0 0];  % mm",
+                        "smiData.Solid(4).mass = 0.2;  % kg\nsmiData.Solid(4).CoM = [10 0 0];  % mm")
+    p = tmp_path / "pm_DataFile.m"
+    p.write_text(text, encoding="utf-8")
+    write_import(p, out_toml=tmp_path / "pm.toml")
+    write_import(plain, out_toml=tmp_path / "plain.toml")
+    arm, ref = load_arm(tmp_path / "pm.toml"), load_arm(tmp_path / "plain.toml")
+    marker = next(p.name for b in arm.bodies for p in b.parts if "Marker" in p.name)
+    at = arm.default_point(marker)
+    body, before = arm.bodies[at.body], ref.bodies[at.body]
+    assert body.mass == pytest.approx(before.mass + 0.2, rel=1e-14)
+    # the marker's own centre of mass: 10 mm along its frame's x, wherever that frame sits in the body
+    _, pos, rot = arm.locate(marker)
+    np.testing.assert_allclose(at.point, pos + rot @ [0.010, 0, 0], rtol=0, atol=1e-15)
+    m0, c0 = before.mass, np.asarray(before.com)
+    np.testing.assert_allclose(body.com, (m0 * c0 + 0.2 * np.asarray(at.point)) / (m0 + 0.2), rtol=1e-13, atol=1e-16)
