@@ -149,7 +149,8 @@ class _Reader:
             tensor = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
                                [v["ixz"], v["iyz"], v["izz"]]])
             if mass > 0:
-                problem = inertia_problem(tensor, semidefinite=True)  # a point mass or rod: fine where merged
+                # a point mass or rod is physical: fine where merged into a moving link (checked when assembled)
+                problem = inertia_problem(tensor, semidefinite=True, unit="kg*m^2")
                 if problem:
                     raise self.error(f"{w} inertia", f"{[v[k] for k in v]} (ixx ixy ixz iyy iyz izz) {problem}")
             elif np.any(tensor != 0):
