@@ -374,11 +374,13 @@ def _assemble(r: _Reader, name: str, links, incoming, order) -> ArmModel:
         notes.append(f"URDF: link {link!r} has no mass and moves one link, {into!r}: its joint is simulated as a "
                      f"joint of {into!r}'s body (MuJoCo cannot simulate a massless moving body; the kinematics are "
                      f"exact), so {[link, *lost]} cannot carry loads")
-        joint = incoming[link].name
+        joint, before = incoming[link].name, incoming[link].parent
+        while before in merged:  # a chain of merged massless links: the first link before it that is a frame
+            before = incoming[before].parent
         why = (f"URDF link {link!r} has no mass and was merged into {into!r}: its joint {joint!r} is simulated as a "
                f"joint of the body of {into!r} (MuJoCo cannot simulate a massless moving body), so {link!r} turns "
                f"with {joint!r} but not with the joints after it and none of its points is fixed in a simulated "
-               f"body; load {into!r} or {incoming[link].parent!r} instead, or give {link!r} an <inertial>")
+               f"body; load {into!r} or {before!r} instead, or give {link!r} an <inertial>")
         gone.append((link, why))
         gone += [(f, f"it is a frame fixed to link {link!r}, which cannot carry loads: {why}") for f in lost]
     if visual_notes:

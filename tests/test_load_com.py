@@ -398,3 +398,17 @@ def test_sweep_load_and_payload_com_on_a_part(tmp_path, capsys):
     assert code in (0, 1)
     assert out["payload"]["point"] == pytest.approx(list(M2_COM_IN_L1), abs=1e-15) and out["payload"]["at"] == OWN_COM
     assert [ld["at"] for ld in out["loads"]] == [OWN_COM, "point"]
+
+
+def test_a_chain_of_merged_massless_links_points_to_a_link_that_can_carry_loads(tmp_path):
+    text = WRIST.replace('<link name="w1"/>', '<link name="w0"/><link name="w1"/>').replace(
+        '<joint name="j2" type="revolute"><parent link="l1"/><child link="w1"/>',
+        '<joint name="j2a" type="revolute"><parent link="l1"/><child link="w0"/><origin xyz="0.4 0 0"/>'
+        '<axis xyz="1 0 0"/><limit lower="-3" upper="3" effort="10" velocity="1"/></joint>'
+        '<joint name="j2" type="revolute"><parent link="w0"/><child link="w1"/>')
+    arm = load_arm(write(tmp_path, "wrist2.urdf", text))
+    assert [j.name for j in arm.bodies[arm.body_index("w2")].joints] == ["j2a", "j2", "j3"]
+    for name, joint in (("w0", "j2a"), ("w1", "j2")):
+        with pytest.raises(ValueError) as e:
+            arm.locate(name)
+        assert f"its joint '{joint}'" in str(e.value) and "load 'w2' or 'l1' instead" in str(e.value)
