@@ -15,6 +15,21 @@ from eqcheck.models.arm import ArmModel, Body, Joint, Motor  # noqa: E402
 from eqcheck.models.mjcf import load_arm  # noqa: E402
 
 
+def seed_scenario(d: Path, ncase: int, duration: float, timestep: float, *, name: str = "seed256") -> Path:
+    """``d/<name>.toml``: ``ncase`` seed-arm cases at random poses within the limits (seed 1), a tip load on
+    link2, ``duration`` s at ``timestep`` s, tolerance 1e-6 rad (mm and deg in the file)."""
+    rng = np.random.default_rng(1)
+    lines = [f'model = "{REPO / "models" / "seed_arm_rr.toml"}"', "[units]", 'length = "mm"', 'angle = "deg"',
+             "[check]", f"duration = {duration}", f"timestep = {timestep}", "tolerance = 1e-6"]
+    for k in range(ncase):
+        q1, q2 = rng.uniform(0, 180), rng.uniform(-90, 90)
+        lines += ["[[case]]", f'name = "c{k}"', f"q = [{q1:.6f}, {q2:.6f}]", "[[case.load]]", 'body = "link2"',
+                  "point = [1000, 0, 0]", "force = [0.2, -1.0, 0]"]
+    p = d / f"{name}.toml"
+    p.write_text("\n".join(lines) + "\n")
+    return p
+
+
 def seed_arm() -> ArmModel:
     return load_arm(REPO / "models" / "seed_arm_rr.toml")
 

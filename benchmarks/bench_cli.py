@@ -44,6 +44,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+import _arms  # noqa: E402
 from _arms import REPO, chain, machine  # noqa: E402
 
 TARGETS = {"run": ("x", 2.0, ">="), "log": ("%", 10.0, "<="), "sweep": ("x", 3.0, ">="),
@@ -113,16 +114,7 @@ def verdict(name: str, value: float) -> str:
 
 # -- inputs ------------------------------------------------------------------------------
 def seed_scenario(d: Path, ncase: int, duration: float, timestep: float) -> Path:
-    rng = np.random.default_rng(1)
-    lines = [f'model = "{REPO / "models" / "seed_arm_rr.toml"}"', "[units]", 'length = "mm"', 'angle = "deg"',
-             "[check]", f"duration = {duration}", f"timestep = {timestep}", "tolerance = 1e-6"]
-    for k in range(ncase):
-        q1, q2 = rng.uniform(0, 180), rng.uniform(-90, 90)
-        lines += ["[[case]]", f'name = "c{k}"', f"q = [{q1:.6f}, {q2:.6f}]", "[[case.load]]", 'body = "link2"',
-                  "point = [1000, 0, 0]", "force = [0.2, -1.0, 0]"]
-    p = d / "seed256.toml"
-    p.write_text("\n".join(lines) + "\n")
-    return p
+    return _arms.seed_scenario(d, ncase, duration, timestep, name="seed256")
 
 
 def hand_loop_inputs(d: Path, scenario: Path) -> tuple[Path, Path]:

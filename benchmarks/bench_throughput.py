@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _arms  # noqa: E402
 from _arms import REPO, best_of, machine  # noqa: E402
 
 import mujoco  # noqa: E402
@@ -42,16 +43,7 @@ from eqcheck.sim.wrenches import xfrc_applied  # noqa: E402
 
 
 def write_scenario(d: Path, ncase: int, duration: float, timestep: float) -> Path:
-    rng = np.random.default_rng(1)
-    lines = [f'model = "{REPO / "models" / "seed_arm_rr.toml"}"', "[units]", 'length = "mm"', 'angle = "deg"',
-             "[check]", f"duration = {duration}", f"timestep = {timestep}", "tolerance = 1e-6"]
-    for k in range(ncase):
-        q1, q2 = rng.uniform(0, 180), rng.uniform(-90, 90)
-        lines += ["[[case]]", f'name = "c{k}"', f"q = [{q1:.6f}, {q2:.6f}]", "[[case.load]]", 'body = "link2"',
-                  "point = [1000, 0, 0]", "force = [0.2, -1.0, 0]"]
-    p = d / "bench.toml"
-    p.write_text("\n".join(lines) + "\n")
-    return p
+    return _arms.seed_scenario(d, ncase, duration, timestep, name="bench")
 
 
 def hand_loop(sc, cm) -> int:
