@@ -328,7 +328,8 @@ def test_5_the_check_uses_the_integrators_propagator(tmp_path):
     (it,) = items_of(tmp_path, POSES.split("[[case]]")[0].replace("duration = 2.0", "duration = 2.0\ntimestep = 0.2")
                      + "[[case]]\nname = \"u\"\nq = [-80, 160]\n")
     r = one(it)
-    assert 1.0 < r.case.timestep * r.stability.growth_rate < 2.0
+    hl = r.case.timestep * r.stability.growth_rate  # step x growth rate: between 1 and 2
+    assert hl > 1.0 and hl < 2.0, hl
     assert_resolution_honest(it, r)
 
 
