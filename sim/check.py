@@ -34,7 +34,7 @@ from eqcheck.sim.rollout import (CONTROL_SPEC, STATE_SPEC, segment_steps, simula
 from eqcheck.analysis.linear import Response, Stability, linear_response, response_stack
 from eqcheck.analysis.resolution import CHUNK as HORIZON_CHUNK, Horizon, horizons
 from eqcheck.analysis.roundoff import relative_difference, torque_magnitudes
-from eqcheck.sim.verdict import Verdict, judge_batch
+from eqcheck.sim.verdict import Verdict, judge_batch, residual_text
 from eqcheck.sim.wrenches import generalized_load, xfrc_applied
 
 MUJOCO_AGREEMENT = 1e-9  # relative: analytic vs MuJoCo inverse dynamics
@@ -132,6 +132,12 @@ class CaseResult:
     tau_floor: tuple[float, ...] = ()  # per joint, the round-off torque error of tau_eq vs MuJoCo (N m | N)
     q_simulated: tuple[float, ...] = ()  # q0 as simulated (revolute joints beyond a turn reduced modulo 2 pi)
 
+    def _residual_text(self, v) -> str:
+        """`sim.verdict.residual_text` of a run's verdict in SI, each joint in its own unit (N m | N), named."""
+        return residual_text(v.residual, v.residual_floor, units=["N" if j.kind == PRISMATIC else "N m"
+                                                                  for j in self.arm.joints],
+                             joint_names=self.arm.joint_names)
+
     @property
     def recursive_difference(self) -> float:
         """How far the recursive method's torques are from tau_eq, as `mujoco_difference` (relative to the
@@ -194,7 +200,7 @@ class CaseResult:
             "implied_torque_error": [_finite(x) for x in v.implied_error],
             "residual": [_finite(x) for x in v.residual],
             "residual_floor": list(v.residual_floor),
-            "residual_text": v.residual_text,
+            "residual_text": self._residual_text(v),
             "verdict": v.verdict,
             "passed": self.passed,
             "reasons": list(v.reasons),
@@ -213,7 +219,7 @@ class CaseResult:
                 "passed": c.passed,
                 "reasons": list(c.reasons),
                 "residual": [_finite(x) for x in c.residual],
-                "residual_text": c.residual_text,
+                "residual_text": self._residual_text(c),
             }
         return json_safe(d)
 

@@ -224,6 +224,10 @@ def test_prismatic_case_holds_and_wrong_force_fails(arms):
     assert r.stability.kind in ("marginal", "unstable")
     bad = run_with(items, [[0.01, 0.0]])[0]
     assert not bad.passed
+    # the JSON's residual sentence names the slider and says N (not N m); the exact run's is within the floor
+    text = bad.to_json()["residual_text"]
+    assert "N (joint " + r.arm.joint_names[0] + ")" in text and "above the round-off floor" in text, text
+    assert "within the round-off floor" in r.to_json()["residual_text"]
 
 
 def test_mjcf_input_case_and_unstable_chain_with_round_off(arms):
