@@ -294,3 +294,26 @@ assert not bad, bad
     out = subprocess.run([sys.executable, "-P", "-c", code], cwd=root, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "p.png").exists()
+
+
+def test_inspect_says_a_diverged_run_diverged(tmp_path, capsys):
+    """A claimed run MuJoCo stopped at t = 0 (a control beyond mjMAXVAL) is 'diverged' in inspect, as in the run
+    table (it printed the NaN-skipping running maximum, 0, 'over the whole run'); negative control: the analytic
+    run of the same case shows its figures."""
+    (tmp_path / "rod.xml").write_text(
+        '<mujoco><option gravity="0 0 -9.81"/><worldbody><body name="rod"><joint name="j1" axis="0 1 0"/>'
+        '<inertial pos="0 0 -0.5" mass="1" diaginertia="0.01 0.01 0.01"/></body></worldbody>'
+        '<actuator><motor name="m1" joint="j1"/></actuator></mujoco>')
+    sc = tmp_path / "div.toml"
+    sc.write_text('model = "rod.xml"\n[check]\nduration = 0.05\n[[case]]\nname = "c"\nq = [0.5]\n'
+                  'tau_claimed = [1e12]\n')
+    logs = tmp_path / "logs"
+    assert main(["run", str(sc), "--log-dir", str(logs)]) == 0  # the analytic case passes; the claim fails
+    capsys.readouterr()
+    (p,) = list(logs.glob("*.mcap"))
+    assert main(["inspect", str(p)]) == 0
+    out = capsys.readouterr().out
+    claimed = out[out.index("claimed run"):]
+    analytic = out[out.index("analytic run"):out.index("claimed run")]
+    assert "max drift   diverged within the judged horizon" in claimed, claimed
+    assert "diverged" not in analytic and "within the judged horizon" in analytic, analytic

@@ -123,8 +123,12 @@ def format_inspect(log, summary: dict) -> str:
         for label, r in c["runs"].items():
             lines.append(f"  {label} run  {r['steps_logged']} of {r['steps_simulated']} steps logged, tau "
                          f"{fquantity(r['tau'], tu)}")
-            lines.append(f"    max drift   {fquantity(r['max_drift_per_joint'], qu, 3)} within the judged horizon, "
-                         f"{fquantity(r['max_drift_per_joint_full_run'], qu, 3)} over the whole run")
+            if r.get("max_drift") is None and r.get("verdict") is not None:  # the log's null: not finite
+                lines.append("    max drift   diverged within the judged horizon (a state not finite, or MuJoCo "
+                             "stopped simulating: the logged steps after that are not the case's motion)")
+            else:
+                lines.append(f"    max drift   {fquantity(r['max_drift_per_joint'], qu, 3)} within the judged "
+                             f"horizon, {fquantity(r['max_drift_per_joint_full_run'], qu, 3)} over the whole run")
             lines.append(f"    final drift {fquantity(r['final_drift'], qu, 3)} at t = {fg(r['final_time'])} s")
             if r.get("residual") is not None:
                 rl = r.get("residual_from_log") or {}
