@@ -428,7 +428,7 @@ def _rating(model: mujoco.MjModel, ai: int, ji: int) -> float | None:
     gear = abs(float(model.actuator_gear[ai, 0]))
     if model.jnt_actfrclimited[ji] and gear > 0:
         limits.append(half(model.jnt_actfrcrange[ji]) / gear)
-    return (min(limits) or None) if limits else None
+    return min(limits) if limits else None  # a one-sided range rates 0: the sweep's |tau| cannot use one sign only
 
 
 def name_unnamed(spec: mujoco.MjSpec) -> mujoco.MjSpec:
@@ -470,11 +470,12 @@ def read_mjcf_spec(path: str | Path, *, notes: list | None = None) -> mujoco.MjS
             spec = mujoco.MjSpec.from_file(str(p))
         except Exception as e:  # MuJoCo raises ValueError/RuntimeError with its own message
             raise InputError(str(p), "", f"MuJoCo cannot load this MJCF: {' '.join(str(e).split())}") from None
-    if any("'nan'" in w.lower() for w in said):  # MuJoCo: "XML contains a 'NaN'", naming no attribute
+    nan = [w for w in said if "xml contains a 'nan'" in w.lower()]  # MuJoCo's words, naming no attribute
+    if nan:
         found = nan_attribute(p)
         if found is not None:
             raise InputError(found[0], found[1], f"must be finite, got {found[2]!r} (NaN)")
-        raise InputError(str(p), "", f"MuJoCo: {' '.join(said[0].split())}")
+        raise InputError(str(p), "", f"MuJoCo: {' '.join(nan[0].split())}")
     found = [f"MuJoCo warned while reading the model: {' '.join(w.split())}" for w in dict.fromkeys(said)]
     found += drop_missing_assets(spec, p)
     if notes is not None:

@@ -250,8 +250,8 @@ def _decide(*, time, response, horizon, tolerance, tau_scale, linear_size, resid
         scale = float(np.linalg.norm(ts)) if ts.size else 0.0
         if scale > 0 and horizon.resolution_worst > USEFUL_SHARE * scale:
             undecided.append(f"the judged horizon ({horizon.seconds:.3g} s) resolves only torque errors above "
-                             f"{horizon.resolution_worst:.3g} (worst direction), more than {USEFUL_SHARE:g} x the "
-                             f"torque scale {scale:.3g}")
+                             f"{horizon.resolution_worst:.3g} (worst direction; norms of SI torque vectors, N m | N), "
+                             f"more than {USEFUL_SHARE:g} x the torque scale {scale:.3g}")
             advice.append(_horizon_advice(response, tolerance))
         elif scale > 0:  # per joint: a joint whose own torque terms are small must be resolved too
             res = np.asarray(horizon.resolution, float)

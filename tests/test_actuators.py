@@ -284,6 +284,9 @@ def test_the_models_timestep_replaced_is_noted(tmp_path, option, override, noted
     ('<position name="m1" joint="j1" kp="100" ctrlrange="-1.57 1.57"/>', "", None),  # a setpoint, not a torque
     ('<position name="m1" joint="j1" kp="100" ctrlrange="-1.57 1.57" forcerange="-2 2"/>', "", 2.0),
     ('<motor name="m1" joint="j1"/>', "", None),
+    # one-sided ranges: one sense gets nothing, so the symmetric capacity is 0 (not 'unrated')
+    ('<motor name="m1" joint="j1" gear="5"/>', 'actuatorfrcrange="0 10"', 0.0),
+    ('<motor name="m1" joint="j1" forcerange="-5 0"/>', "", 0.0),
 ])
 def test_rating_is_what_the_check_model_applies(tmp_path, actuator, joint, capacity):
     """The sweep's capacity |rating x gear| of an MJCF motor equals the largest joint effort MuJoCo applies
