@@ -124,6 +124,8 @@ def analyse(arm: ArmModel, q, *, body, point, tol: float = 1e-9) -> SingularityR
         flag = (f"SINGULAR: rank {rank} < min(6, n) = {k} (n = {nmove} joints move this body); "
                 f"smallest singular value {s[-1]:.3g}; "
                 f"{nrec} reciprocal wrench{'es' if nrec != 1 else ''}")
+    elif nmove == 0:  # the ground or a body welded to it: no joint moves it, a load on it acts on no joint
+        flag = "fixed: no joint moves this body, so a load on it changes no joint torque (it is carried by the ground)"
     else:
         flag = f"regular: rank {rank} = min(6, n) with n = {nmove} joints moving this body, condition number {cond:.3g}"
         if nrec:

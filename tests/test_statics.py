@@ -421,6 +421,21 @@ def test_few_joints_are_regular_but_have_reciprocal_wrenches():
     assert first.reciprocal_wrenches.shape == (6, 5)
 
 
+def test_a_body_no_joint_moves_is_flagged_fixed_not_regular():
+    """A body welded to the ground (no joint moves it): a load on it changes no torque, and the flag says so
+    (it said 'regular: rank 0 ... condition number inf'); negative control: the moving link is regular."""
+    arm = ArmModel(name="grounded", bodies=(
+        body("plinth", -1, mass=2.0, com=(0, 0, 0.1)),
+        body("link", 0, pos=(0, 0, 0.2), joints=[Joint("q1", "revolute", (0, 1, 0))], mass=1.0, com=(0.3, 0, 0))),
+        gravity=(0.0, 0.0, -G))
+    rep = analyse(arm, [0.3], body=0, point=(0.05, 0, 0))
+    assert rep.rank == 0 and not rep.singular and rep.flag.startswith("fixed: no joint moves this body"), rep.flag
+    load = Load(0, (0.05, 0, 0), force=(3.0, -2.0, 5.0), moment=(0.1, 0.2, 0.3))
+    np.testing.assert_allclose(both(arm, [0.3], [load], gravity=False), 0, atol=0)
+    moving = analyse(arm, [0.3], body=1, point=(0.3, 0, 0))
+    assert moving.flag.startswith("regular") and moving.rank == 1
+
+
 # ----------------------------------------------------------------------------- loads API
 def test_resolve_load_from_body_and_part_names():
     """A part named 'tool' sits at (0.1, 0, 0) in body 'link2', rotated 90 deg about z:
