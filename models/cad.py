@@ -165,7 +165,8 @@ def read_part(r: Reader, u: Units) -> Part:
     com = np.asarray(r.vector("com", 3, [0.0, 0.0, 0.0], bound=("length", u.length))) * u.length
     moments = r.vector("inertia", bound=("inertia", u.inertia))
     products = r.vector("products", 3, [0.0, 0.0, 0.0], bound=("inertia", u.inertia))
-    inertia = inertia_matrix(moments, products) * u.inertia
+    raw = inertia_matrix(moments, products)  # in the file's units
+    inertia = raw * u.inertia
     if mass == 0.0:  # a massless reference part (a frame, a part without material): it adds nothing
         if np.any(inertia):
             raise r.error("inertia", f"a massless part (mass = 0) must have zero inertia, got {fmt(list(moments))} "
@@ -173,7 +174,7 @@ def read_part(r: Reader, u: Units) -> Part:
         return Part(name, 0.0, com, inertia, _shape(r.sub("shape", None), u), r.path)
     # tested in the file's units (the tests are scale-free), so the message shows the user's numbers; a point mass or
     # rod is physical: its body is checked when assembled
-    problem = inertia_problem(inertia_matrix(moments, products), semidefinite=True, unit=u.inertia_name)
+    problem = inertia_problem(raw, semidefinite=True, unit=u.inertia_name)
     if problem:
         raise r.error("inertia", f"inertia {fmt(list(moments))} with products {fmt(list(products))} {problem}")
     return Part(name, mass, com, inertia, _shape(r.sub("shape", None), u), r.path)

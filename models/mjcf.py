@@ -60,9 +60,10 @@ def build_spec(arm: ArmModel, *, timestep: float = 0.001) -> mujoco.MjSpec:
         sb.ipos = list(b.com)
         if _massless(b):  # a frame fixed to its parent (a reference part, a URDF link without <inertial>)
             sb.inertia = [0.0, 0.0, 0.0]  # (fullinertia refuses the zero matrix; a massless fixed body is fine)
-        elif np.linalg.eigvalsh(np.asarray(b.inertia, float))[0] <= 0:  # a point mass or rod (fullinertia refuses
-            # it); only a fixed body can be one (a moving body's is checked on reading): its principal axes
-            moments, axes = np.linalg.eigh(np.asarray(b.inertia, float))
+        elif (eig := np.linalg.eigh(np.asarray(b.inertia, float))).eigenvalues[0] <= 0:  # a point mass or rod
+            # (fullinertia refuses it); only a fixed body can be one (a moving body's is checked on reading): its
+            # principal axes
+            moments, axes = eig
             axes[:, 2] *= np.sign(np.linalg.det(axes))  # a rotation
             sb.inertia = [max(float(x), 0.0) for x in moments]
             sb.iquat = list(mat_to_quat(axes))

@@ -388,6 +388,7 @@ def shown_units(args) -> tuple[str, str]:
 
 def _table(res, worst, checks, args, npz, png, over) -> str:
     from eqcheck.report import words
+    from eqcheck.report.format import drift_unit
     from eqcheck.report.plots import sweep_size
 
     angle_shown, length_shown = shown_units(args)
@@ -412,11 +413,11 @@ def _table(res, worst, checks, args, npz, png, over) -> str:
         lines.append(f"BEYOND CAPACITY somewhere in the sweep: {over}")
     if checks:
         lines.append(f"verification of the {len(checks)} worst poses in MuJoCo ({res.method} torques as claimed):")
-        drift_unit = " | ".join(sorted({"m" if k == "prismatic" else "rad" for k in res.joint_kinds}, reverse=True))
+        unit = drift_unit(res.joint_kinds)
         for c in checks:
             verdict = words.verdict(c.held)
             lines.append(f"  {c.name:8s} q = {qfmt(c.q)}, payload {c.payload_mass:g} kg: {verdict}, "
-                         f"max drift {c.max_drift:.3g} {drift_unit} ({c.stability})")
+                         f"max drift {c.max_drift:.3g} {unit} ({c.stability})")
             for r in c.reasons:
                 lines.append(f"           {r}")
     else:

@@ -160,6 +160,12 @@ def reasons_in_units(run, reasons, *, length: float, length_unit: str) -> list[s
     return [sats[x].text(length=length, length_unit=length_unit) if x in sats else x for x in reasons]
 
 
+def drift_unit(kinds) -> str:
+    """The SI unit of a largest drift over joints of these kinds: 'rad', 'm', or 'rad | m' for a mixed arm."""
+    units = {"m" if k == PRISMATIC else "rad" for k in kinds}
+    return " | ".join(sorted(units, reverse=True)) or "rad"
+
+
 def residual_in_units(verdict, arm, *, length: float, length_unit: str) -> str:
     """A verdict's t = 0 residual sentence (`sim.verdict.residual_text`) in the units of the tables:
     N*<length_unit> for a revolute joint (``length`` m per unit), N for a prismatic one, the joint named."""

@@ -19,6 +19,7 @@ from .format import (
     clean_zero,
     com_text,
     display_path,
+    drift_unit,
     fdiff,
     fdrift,
     fg,
@@ -245,14 +246,9 @@ def _sim_cell(v: CaseView) -> str:
         return "not simulated"
     state = v.state or v.passed
     verdict = words.verdict(state) if v.passed else f"**{words.verdict(state)}**"
-    unit = f" {_drift_unit(v)}" if math.isfinite(v.drift) else ""
+    unit = f" {drift_unit(v.kinds)}" if math.isfinite(v.drift) else ""
     return f"{verdict}: drift {fdrift(v.drift, v.tolerance)}{unit} in {fg(v.horizon, 4)} s"
 
-
-def _drift_unit(v: CaseView) -> str:
-    """The SI unit of a largest drift over all joints: rad, m, or 'rad | m' for a mixed arm."""
-    kinds = {"m" if k == "prismatic" else "rad" for k in v.kinds}
-    return " | ".join(sorted(kinds, reverse=True)) or "rad"
 
 
 def _holds_cell(v: CaseView, src: str) -> str:
@@ -280,7 +276,7 @@ def _holds_cell(v: CaseView, src: str) -> str:
         found = words.claim_in_mujoco(v.claimed_passed)
         parts.append(f"applied as stated it {found if v.claimed_passed else f'**{found}**'} (drift "
                      f"{fdrift(v.drift_claimed, v.tolerance)}"
-                     f"{' ' + _drift_unit(v) if math.isfinite(v.drift_claimed) else ''} in {fg(v.horizon_claimed, 4)} s)")
+                     f"{' ' + drift_unit(v.kinds) if math.isfinite(v.drift_claimed) else ''} in {fg(v.horizon_claimed, 4)} s)")
     elif v.holds_digits is None and v.err is not None:
         parts.append("off by " + ", ".join(fdiff(x) for x in v.err))
     if not v.simulated_claim and not missing:
