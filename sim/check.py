@@ -427,7 +427,7 @@ def controls_for(cm: CheckModel, tau: np.ndarray) -> tuple[np.ndarray, list[Satu
         if flim is not None and not (flim[0] <= ctrl[a] * gain <= flim[1]):
             saturated.append(Saturation(names[j], prismatic[j], float(tau[j]), float(ctrl[a] * gain),
                                         (float(flim[0]), float(flim[1])), "force limit"))
-        jlim = cm.joint_limit[j] if cm.joint_limit else None
+        jlim = cm.joint_limit[j]
         if jlim is not None and not (jlim[0] <= tau[j] <= jlim[1]):
             saturated.append(Saturation(names[j], prismatic[j], float(tau[j]), float(ctrl[a] * gain),
                                         (float(jlim[0]), float(jlim[1])), "joint force limit"))
@@ -868,7 +868,7 @@ def joint_effort(cm: CheckModel, ctrl: np.ndarray) -> np.ndarray:
         if cm.force_limit[j] is not None:
             f = min(max(f, cm.force_limit[j][0]), cm.force_limit[j][1])
         out[j] = m.actuator_gear[a, 0] * f
-        if cm.joint_limit and cm.joint_limit[j] is not None:
+        if cm.joint_limit[j] is not None:
             out[j] = min(max(out[j], cm.joint_limit[j][0]), cm.joint_limit[j][1])
     return out
 

@@ -165,11 +165,11 @@ class CheckModel:
     scale: tuple[float, ...]
     ctrl_limit: tuple[tuple[float, float] | None, ...]
     force_limit: tuple[tuple[float, float] | None, ...]
+    joint_limit: tuple[tuple[float, float] | None, ...]  # per arm joint: its actuatorfrcrange, or None
     notes: tuple[str, ...]
     source: str
     names: NameMap
     switched_off: tuple[tuple[str, str], ...] = ()  # (short label, its note) of what could hold the arm, now off
-    joint_limit: tuple[tuple[float, float] | None, ...] = ()  # per arm joint: its actuatorfrcrange, or None
 
 
 def _spec_for(path: Path | None, arm: ArmModel) -> mujoco.MjSpec:
@@ -280,8 +280,8 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
         climit.append(tuple(map(float, model.actuator_ctrlrange[aid])) if model.actuator_ctrllimited[aid] else None)
         flimit.append(tuple(map(float, model.actuator_forcerange[aid])) if model.actuator_forcelimited[aid] else None)
         jlimit.append(tuple(map(float, model.jnt_actfrcrange[jid])) if model.jnt_actfrclimited[jid] else None)
-    return CheckModel(model, tuple(drive), tuple(scale), tuple(climit), tuple(flimit), tuple(notes),
-                      str(path) if path else arm.source, names, tuple(off), tuple(jlimit))
+    return CheckModel(model, tuple(drive), tuple(scale), tuple(climit), tuple(flimit), tuple(jlimit), tuple(notes),
+                      str(path) if path else arm.source, names, tuple(off))
 
 
 def _states_timestep(path: Path, spec: mujoco.MjSpec) -> bool:
