@@ -13,23 +13,70 @@ constraint solver's warm start, which the check model never uses (contacts, limi
 equality constraints and friction loss are switched off: no constraint exists). A model
 that could have constraints is rolled out in one segment. `tests/test_check.py` checks
 that segmented runs equal one rollout and the plain loop (`simulate_steps`) bit for bit.
+
+MuJoCo times each stage of every step through its ``mjcb_time`` callback (``mjData.timer``), and
+the Python bindings install one that reads the clock: for a small arm that is about half of the
+step (1.5 vs 0.77 us per step of the seed arm, measured). The check never reads the timers, so
+`timers_off` clears the callback while it steps (MuJoCo then counts the stages without timing
+them) and puts it back afterwards; the physics is the same bit for bit.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import glob
 import os
+import threading
 
 import mujoco
 import numpy as np
 
 __all__ = ["CONTROL_SPEC", "STATE_SPEC", "SEGMENT_BYTES", "segment_steps", "simulate_steps", "simulate_batch",
-           "trajectories"]
+           "timers_off", "trajectories"]
 
 CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 SEGMENT_BYTES = 4 << 20  # input and output buffers of one rollout segment
 _NO_CONSTRAINTS = (int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
                    | int(mujoco.mjtDisableBit.mjDSBL_EQUALITY) | int(mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS))
+
+
+def _timer_callback() -> ctypes.c_void_p | None:
+    """MuJoCo's global ``mjcb_time`` (a C function pointer) in the library the bindings loaded, or None."""
+    names = ("libmujoco*.so*", "libmujoco*.dylib", "mujoco*.dll")
+    for lib in sorted(f for n in names for f in glob.glob(os.path.join(mujoco.__path__[0], n))):
+        try:
+            return ctypes.c_void_p.in_dll(ctypes.CDLL(lib), "mjcb_time")
+        except (OSError, ValueError):
+            continue
+    return None
+
+
+_TIMER = _timer_callback()
+_timer_lock = threading.Lock()
+_timer_users = [0, None]  # how many `timers_off` are active, and the callback they cleared
+
+
+@contextlib.contextmanager
+def timers_off():
+    """MuJoCo's per-stage profiling timers off inside the block (``mjcb_time`` cleared, then restored);
+    nothing else changes. A no-op where the library's callback cannot be found."""
+    if _TIMER is None:
+        yield
+        return
+    with _timer_lock:
+        if _timer_users[0] == 0:
+            _timer_users[1] = _TIMER.value
+            _TIMER.value = None
+        _timer_users[0] += 1
+    try:
+        yield
+    finally:
+        with _timer_lock:
+            _timer_users[0] -= 1
+            if _timer_users[0] == 0:
+                _TIMER.value = _timer_users[1]
 
 
 def simulate_steps(model: mujoco.MjModel, qpos0, ctrl, xfrc, nstep: int) -> np.ndarray:
@@ -42,9 +89,10 @@ def simulate_steps(model: mujoco.MjModel, qpos0, ctrl, xfrc, nstep: int) -> np.n
     data.ctrl[:] = ctrl
     data.xfrc_applied[:] = xfrc
     out = np.zeros((nstep, mujoco.mj_stateSize(model, STATE_SPEC)))
-    for k in range(nstep):
-        mujoco.mj_step(model, data)
-        mujoco.mj_getState(model, data, out[k], STATE_SPEC)
+    with timers_off():
+        for k in range(nstep):
+            mujoco.mj_step(model, data)
+            mujoco.mj_getState(model, data, out[k], STATE_SPEC)
     return out
 
 
@@ -132,7 +180,7 @@ def _rollout(models, qpos0s, ctrls, xfrcs, nstep: int, sink, *, nthread, segment
     inputs = np.ascontiguousarray(np.broadcast_to(control[:, None, :], (nbatch, seg, ncontrol)))
     state = np.empty((nbatch, seg, nstate))
     sensordata = np.empty((nbatch, seg, m0.nsensordata))
-    with rollout.Rollout(nthread=nthread if nthread > 1 else 0) as pool:
+    with timers_off(), rollout.Rollout(nthread=nthread if nthread > 1 else 0) as pool:
         k0 = 0
         while k0 < nstep:
             n = min(seg, nstep - k0)

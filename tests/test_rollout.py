@@ -121,3 +121,35 @@ def test_skipping_the_constraint_stage_changes_nothing_without_constraints(integ
             assert np.array_equal(with_stage, without)
         else:
             assert np.max(with_stage[:, :, 1]) < 0.45 < np.max(without[:, :, 1]), "the limit held q1 only with it"
+
+
+def _timed_loop(m, q0, ctrl, xfrc, nstep):
+    d = mujoco.MjData(m)
+    d.qpos[:], d.ctrl[:], d.xfrc_applied[:] = q0, ctrl, xfrc
+    out = np.zeros((nstep, mujoco.mj_stateSize(m, R.STATE_SPEC)))
+    for k in range(nstep):
+        mujoco.mj_step(m, d)
+        mujoco.mj_getState(m, d, out[k], R.STATE_SPEC)
+    return out, d.timer[int(mujoco.mjtTimer.mjTIMER_STEP)]
+
+
+def test_profiling_timers_off_change_no_bit_and_are_restored():
+    """`timers_off` clears MuJoCo's ``mjcb_time`` while the check steps (half of a small arm's step is reading
+    the clock): the same states bit for bit as a loop with the timers on, the stages still counted but not
+    timed inside the block, timed again after it (nested blocks restore it once, at the outermost)."""
+    assert R._TIMER is not None, "the bindings' mjcb_time was found (else timers_off is a no-op)"
+    m = _model("Euler")
+    q0, ctrl, xfrc = _inputs(m, 2)
+    before = R._TIMER.value
+    timed, t_on = _timed_loop(m, q0[0], ctrl[0], xfrc[0], 200)
+    assert t_on.number == 200 and t_on.duration > 0, "negative control: outside the block the step is timed"
+    with R.timers_off():
+        with R.timers_off():
+            assert R._TIMER.value is None
+        assert R._TIMER.value is None, "an inner block does not restore the callback early"
+        untimed, t_off = _timed_loop(m, q0[0], ctrl[0], xfrc[0], 200)
+    assert t_off.number == 200 and t_off.duration == 0
+    assert R._TIMER.value == before, "restored"
+    assert np.array_equal(untimed, timed)
+    assert np.array_equal(R.simulate_batch([m] * 2, q0, ctrl, xfrc, 200)[0], timed), "the rollout (timers off) too"
+    assert R._TIMER.value == before
