@@ -124,6 +124,17 @@ class MapChild:
         return {}
 
 
+def _warm_up() -> None:
+    """Draw a throwaway axes with a text while the parent sweeps: matplotlib finds and loads its font (and builds
+    its text and tick machinery) at the first text drawn, ~0.2 s that would otherwise come after the sweep, on
+    the command's critical path (the map itself then takes ~0.35 instead of ~0.52 s)."""
+    from eqcheck.report.plots import new_figure
+
+    fig = new_figure(120, 90, layout=None)
+    fig.add_axes((0.3, 0.3, 0.6, 0.6)).set_title("warm-up", fontsize=9)
+    fig.canvas.draw()
+
+
 def _child() -> int:
     import gc
 
@@ -138,6 +149,10 @@ def _child() -> int:
     from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: F401
     from matplotlib.figure import Figure  # noqa: F401
 
+    try:
+        _warm_up()
+    except Exception:  # only time is at stake: the map is drawn all the same
+        pass
     raw = sys.stdin.buffer.read()
     if not raw:  # the parent had nothing to draw
         return 0
