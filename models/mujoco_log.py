@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import contextlib
 import math
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import mujoco
+
+from eqcheck.models.mjcf_files import model_trees
 
 __all__ = ["captured", "nan_attribute"]
 
@@ -24,7 +25,6 @@ _NAMES = frozenset("""name class childclass joint joint1 joint2 jointinparent bo
 geom geom1 geom2 tendon tendon1 tendon2 actuator mesh material texture hfield skin file target objname objtype
 reftype refname prefix plugin instance key value cranksite slidersite refsite model meshdir texturedir assetdir
 type mode builtin content_type tag""".split())
-_MAX_INCLUDES = 100  # <include> elements followed, at most (MuJoCo refuses cycles itself)
 
 
 @contextlib.contextmanager
@@ -51,14 +51,7 @@ def nan_attribute(path: str | Path) -> tuple[str, str, str] | None:
     includes) that holds a NaN, or None. ``field`` is ``<element>.<attribute>``, the element named by its
     own name (``body 'a'``) or by its nearest named ancestor and its tag (``body 'a' inertial``); the root
     ``<mujoco>`` is not named (``option.gravity``)."""
-    todo, seen = [Path(path)], 0
-    while todo and seen < _MAX_INCLUDES:
-        file = todo.pop(0)
-        seen += 1
-        try:
-            root = ET.parse(file).getroot()
-        except (ET.ParseError, OSError):
-            continue
+    for file, root in model_trees(path):
         stack = [(root, None)]
         while stack:
             el, where = stack.pop()
@@ -67,7 +60,5 @@ def nan_attribute(path: str | Path) -> tuple[str, str, str] | None:
             for attr, value in el.attrib.items():
                 if attr not in _NAMES and any(_is_nan(t) for t in value.split()):
                     return str(file), f"{here}.{attr}", value
-            if el.tag == "include" and el.get("file"):
-                todo.append(Path(path).parent / el.get("file"))
             stack.extend((child, here) for child in reversed(list(el)))
     return None

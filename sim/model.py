@@ -286,17 +286,15 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
 
 def _states_timestep(path: Path, spec: mujoco.MjSpec) -> bool:
     """Whether the MJCF file ``path`` (read into ``spec``) sets its own timestep: one other than MuJoCo's
-    default, or an ``<option timestep>`` in the file itself (a CAD or URDF file has none)."""
+    default, or an ``<option timestep>`` in the file itself or a file it includes (a CAD or URDF file has
+    none)."""
     if model_format(path) != "mjcf":
         return False
     if spec.option.timestep != mujoco.MjSpec().option.timestep:
         return True
-    import xml.etree.ElementTree as ET
+    from eqcheck.models.mjcf_files import model_trees
 
-    try:
-        return any(el.tag == "option" and "timestep" in el.attrib for _, el in ET.iterparse(str(path)))
-    except (ET.ParseError, OSError):  # MuJoCo read it: say nothing more
-        return False
+    return any("timestep" in el.attrib for _, root in model_trees(path) for el in root.iter("option"))
 
 
 def _is_motor(a) -> bool:

@@ -272,6 +272,19 @@ def test_the_models_timestep_replaced_is_noted(tmp_path, option, override, noted
     assert (said[0].startswith(noted) and len(said) == 1) if noted else not said, said
 
 
+@pytest.mark.parametrize("included, noted", [
+    ('<option timestep="0.002"/>', True),  # MuJoCo's default value, written in an included file
+    ('<size memory="1M"/>', False),  # negative control: the included file sets no timestep
+])
+def test_a_timestep_in_an_included_file_is_the_models_too(tmp_path, included, noted):
+    (tmp_path / "options.xml").write_text(f"<mujoco>{included}</mujoco>")
+    s = rod(tmp_path, '<motor name="m1" joint="j1"/>', extension='<include file="options.xml"/>')
+    case = load_scenario(s).cases[0]
+    cm = prepare(load_scenario(s).arm(case), path=case.model_path, timestep=case.timestep)
+    said = [n for n in cm.notes if "timestep" in n]
+    assert (len(said) == 1 and said[0].startswith("the model's timestep 0.002 s")) if noted else not said, said
+
+
 # -- the arm's motor rating is what MuJoCo's clamps let the check's motor apply -------------------------
 
 
