@@ -247,7 +247,7 @@ def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 
         model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
         notes.append("the model disables actuation (<flag actuation=\"disable\"/>): enabled for the check, "
                      "whose motors apply the holding torques")
-    sleep = getattr(mujoco.mjtEnableBit, "mjENBL_SLEEP", None)  # MuJoCo >= 3.4 (the package allows 3.3)
+    sleep = getattr(mujoco.mjtEnableBit, "mjENBL_SLEEP", None)  # MuJoCo >= 3.4 (the package allows 3.3.6)
     if sleep is not None and model.opt.enableflags & int(sleep):
         model.opt.enableflags &= ~int(sleep)
         switch_off("sleeping", "sleeping (<flag sleep=\"enable\"/>) switched off for the check (a tree put to "
