@@ -506,3 +506,91 @@ def test_writer_uses_only_mcap_public_api():
     for path in Path(pkg.__file__).parent.glob("*.py"):
         text = path.read_text()
         assert not re.search(r"_Writer__|__chunk_builder|record_writer|message_indices", text), path.name
+
+
+def test_collector_paused_while_writing_and_restored(results, scenario, tmp_path, monkeypatch):
+    """The cyclic collector is off while the log is formatted and written, and as it was afterwards: on again
+    after a log, after a failed log, and still off for a caller that had turned it off."""
+    import gc
+
+    import eqcheck.sim.mcap_log.write as W
+
+    seen = []
+    original = W.scene_bytes
+
+    def spy(*a, **k):
+        seen.append(gc.isenabled())
+        if fail:
+            raise RuntimeError("simulated failure mid-write")
+        return original(*a, **k)
+
+    monkeypatch.setattr(W, "scene_bytes", spy)
+    assert gc.isenabled(), "the test starts with the collector on (the control: else no pause could be seen)"
+    fail = False
+    W.write_log(results[:2], scenario=scenario, log_dir=tmp_path / "a")
+    assert seen and not any(seen) and gc.isenabled()
+    fail = True
+    with pytest.raises(RuntimeError, match="simulated failure"):
+        W.write_log(results[:2], scenario=scenario, log_dir=tmp_path / "b")
+    assert gc.isenabled() and list((tmp_path / "b").iterdir()) == []
+    fail = False
+    gc.disable()
+    try:
+        W.write_log(results[:2], scenario=scenario, log_dir=tmp_path / "c")
+        assert not gc.isenabled(), "a caller's disabled collector is not turned on"
+    finally:
+        gc.enable()
+
+
+def test_per_step_float_texts_round_trip_bit_for_bit():
+    """`float_texts` / `texts_batch` (the per-step topics' numbers, one orjson pass): every double reads back bit
+    for bit (random bit patterns of every exponent, subnormals, 1e-300, 1e22, -0.0, the extremes), NaN and
+    Infinity are null as the old writer wrote them, each column of each matrix in its place, constant columns
+    as one literal; a deliberately wrong value is told apart."""
+    from eqcheck.sim.mcap_log.text import float_texts, lit, texts_batch
+
+    rng = np.random.default_rng(5)
+    x = rng.integers(0, 2**64, size=200_000, dtype=np.uint64).view(np.float64)
+    x = x[np.isfinite(x)]
+    sub = rng.integers(1, 2**52, size=20_000, dtype=np.uint64).view(np.float64)
+    edges = np.array([0.0, -0.0, 1e-300, -1e-300, 1e22, 1e21, 1e16, 1e-5, 1e-7, 5e-324, np.finfo(float).max,
+                      -np.finfo(float).max, np.finfo(float).smallest_normal, 0.1, 1 / 3, 2.0**53 + 2])
+    x = np.concatenate([x, sub, -sub, edges])
+    texts = float_texts(x)
+    assert len(texts) == len(x)
+    back = np.array([json.loads(t) for t in texts])
+    assert back.dtype == float and np.array_equal(back.view(np.uint64), x.view(np.uint64))
+    assert all(lit(v) == t for v, t in zip(x[-200:].tolist(), texts[-200:])), "one number spelled as in bulk"
+    assert texts[len(x) - len(edges) + 1] == "-0.0"
+    # non-finite: null, as the old writer's repr path wrote them
+    assert float_texts(np.array([np.nan, np.inf, -np.inf, 1.0])) == ["null", "null", "null", "1.0"]
+    assert lit(np.nan) == lit(np.inf) == lit(-np.inf) == "null" and float_texts(np.zeros(0)) == []
+    # the batch: R x n x k, column j of matrix r in its place; constant columns (bit for bit) one literal
+    V = x[:4 * 7 * 3].reshape(4, 7, 3).copy()
+    V[1, :, 2] = -0.0
+    V[2, :, 0] = np.nan
+    V[3, 4, 1] = np.inf
+    got = texts_batch(V)
+    for r in range(4):
+        for j in range(3):
+            col = got[r][j]
+            if r == 1 and j == 2:
+                assert col == "-0.0"
+            elif r == 2 and j == 0:
+                assert col == "null"
+            else:
+                assert isinstance(col, list) and len(col) == 7
+                vals = np.array([np.nan if t == "null" else json.loads(t) for t in col])
+                want = np.where(np.isfinite(V[r, :, j]), V[r, :, j], np.nan)
+                assert np.array_equal(vals, want, equal_nan=True)
+                assert np.array_equal(vals[np.isfinite(vals)].view(np.uint64),
+                                      want[np.isfinite(want)].view(np.uint64))
+    assert got[3][1][4] == "null"
+    # a constant column of 0.0 next to -0.0 rows is not constant (bits differ), and is kept exact
+    W = np.zeros((1, 3, 1))
+    W[0, 1, 0] = -0.0
+    assert texts_batch(W)[0][0] == ["0.0", "-0.0", "0.0"]
+    # negative control: the neighbouring double reads back as another value
+    wrong = np.nextafter(x[:1000], np.inf)
+    assert not np.array_equal(np.array([json.loads(t) for t in float_texts(wrong)]).view(np.uint64),
+                              x[:1000].view(np.uint64))

@@ -14,7 +14,8 @@ The writer is fed the stored input, not a fresh simulation, so the comparison ne
 numpy or the verdict code: it cannot be skipped, and it fails only when what the writer writes changes.
 Today's writer must write the same records in the same order, every message payload decoding to exactly
 the same JSON values (floats bit for bit, ``null`` where they were null) and the same bytes for the
-per-step topics; metadata values the same except the ones that name the moment or the machine
+per-step topics but for the spelling of their floats (since issue 15 orjson's, ``0.00001``, where the
+fixture has Python's ``repr``, ``1e-05``: `orjson_spelling`); metadata values the same except the ones that name the moment or the machine
 (``created_utc``, file paths, versions). What the writer computes itself from its input (the forward
 kinematics of the logged poses for ``tf`` and the scene) is part of what is compared.
 
@@ -43,7 +44,7 @@ import pytest
 
 FIXTURES = Path(__file__).parent / "fixtures_logs"
 FIXTURE = FIXTURES / "writer_v2.json.gz"
-SAME_TEXT = {"joint_states", "drift", "tf"}  # per-step messages: byte for byte (Python repr text)
+SAME_TEXT = {"joint_states", "drift", "tf"}  # per-step messages: byte for byte but for the floats' spelling
 VOLATILE = {"created_utc", "scenario_file", "model_file", "mujoco_version", "mcap_version", "eqcheck_version"}
 DECIMATES = ("auto", 7)
 
@@ -145,6 +146,26 @@ def decoded(path) -> dict:
 REWORDED = {"residual_text": lambda t: re.sub(r"(round-off floor [0-9.e+-]+)(:| \()", r"\1 N m\2", t)}
 
 
+# a JSON string literal (left alone) or a number; the fixture's per-step messages spell floats as Python's repr
+_TOKEN = re.compile(r'"(?:[^"\\]|\\.)*"|-?[0-9]+(?:\.[0-9]+)?(?:[eE][+-]?[0-9]+)?')
+
+
+def orjson_spelling(text: str) -> str:
+    """``text`` (JSON) with every float re-spelled as orjson writes that double (``1e-05`` -> ``0.00001``,
+    ``1e+16`` -> ``1e16``): what changed on purpose in the per-step topics (issue 15: one orjson pass for all
+    their numbers instead of a ``repr`` per number). Strings and integers are left as they are, so every other
+    byte (keys, their order, separators, ints, null) is still compared."""
+    import orjson
+
+    def one(m):
+        tok = m.group(0)
+        if tok[0] == '"' or not any(c in tok for c in ".eE"):
+            return tok
+        return orjson.dumps(float(tok)).decode()
+
+    return _TOKEN.sub(one, text)
+
+
 def same_value(a, b, where: str = "") -> None:
     """Exact equality of decoded JSON: floats bit for bit (-0.0 is not 0.0), ints not floats; a key of
     `REWORDED` compares today's text ``a`` with the fixture's ``b`` reworded."""
@@ -221,11 +242,14 @@ def test_log_content_is_what_the_reference_writer_wrote(pinned, decimate, tmp_pa
     assert got["channels"] == want["channels"]
     assert got["attachments"] == want["attachments"]
     assert len(got["messages"]) == len(want["messages"])
+    respelled = 0
     for k, (g, w) in enumerate(zip(got["messages"], want["messages"])):
         assert g[:4] == w[:4], f"message {k}: topic, times, sequence {g[:4]} != {w[:4]}"
         same_value(json.loads(g[4]), json.loads(w[4]), f"message {k} ({w[0]})")
         if w[0].rsplit("/", 1)[1] in SAME_TEXT:
-            assert g[4] == w[4], f"message {k} ({w[0]}): the text changed"
+            assert g[4] == orjson_spelling(w[4]), f"message {k} ({w[0]}): the text changed"
+            respelled += g[4] != w[4]
+    assert respelled > 0, "the fixture has floats whose spelling changed (1e-05 -> 0.00001): the comparison sees them"
     assert [m[0] for m in got["metadata"]] == [m[0] for m in want["metadata"]]
     for (name, g), (_, w) in zip(got["metadata"], want["metadata"]):
         assert list(g) == list(w)
@@ -233,6 +257,18 @@ def test_log_content_is_what_the_reference_writer_wrote(pinned, decimate, tmp_pa
             if key not in VOLATILE:
                 same_value(json.loads(g[key]), json.loads(w[key]), f"metadata {name}.{key}")
     assert got["chunks"] >= 1
+
+
+def test_orjson_spelling_changes_spelling_only():
+    """The fixture's texts re-spelled: floats as orjson writes them, strings and ints untouched; a changed value
+    is still a changed text (the negative control of the per-step comparison)."""
+    text = '{"name":"c1e-05/x 2.5","t":1e-05,"big":1e+16,"z":-0.0,"n":-3,"e":12,"v":null,"w":[0.1,2.0]}'
+    got = orjson_spelling(text)
+    assert got == '{"name":"c1e-05/x 2.5","t":0.00001,"big":1e16,"z":-0.0,"n":-3,"e":12,"v":null,"w":[0.1,2.0]}'
+    same_value(json.loads(got), json.loads(text))
+    assert orjson_spelling(text.replace("1e-05", "1.0000000000000002e-05")) != got
+    with pytest.raises(AssertionError):
+        same_value(json.loads(orjson_spelling(text.replace("0.1", "0.10000000000000002"))), json.loads(text))
 
 
 def test_a_changed_input_changes_the_log(pinned, tmp_path):

@@ -32,9 +32,9 @@ Logged steps (`log_steps`): ``decimate="auto"`` (the default, and ``eqcheck run`
 about 25 evenly spaced frames per run plus the first steps at doubling spacing;
 an integer N every N-th step (1: every step). Times are simulated time in integer
 nanoseconds, t = 0 == 0 ns (the Unix epoch), never the wall clock
-(`analysis.drift_log.TIME_EPOCH`). Messages are JSON (floats in a shortest text that
-reads back bit for bit: Python's ``repr`` in the per-step topics, orjson's in the
-metadata, scene and wrenches; non-finite values as ``null``, left out of Foxglove's
+(`analysis.drift_log.TIME_EPOCH`). Messages are JSON (floats in orjson's shortest text
+that reads back bit for bit, ``0.00001`` for Python's ``1e-05``, the per-step topics'
+numbers in one orjson pass; non-finite values as ``null``, left out of Foxglove's
 JointState and FrameTransforms, whose numbers may not be null); schemas are JSON
 Schema. The file is written through mcap's public ``Writer`` API only. Metadata records ``eqcheck.run`` and ``eqcheck.case`` (JSON
 strings) hold everything `analysis.drift_log` needs to redo the linear analysis

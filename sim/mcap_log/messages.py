@@ -8,7 +8,7 @@ from eqcheck.analysis.kinematics import forward_kinematics
 
 from .scene import quat_from_x, quat_xyzw
 from .steps import TF_STILL
-from .text import abs_texts_batch, int_texts, json_bytes, lit, optional, qf, render, texts_batch
+from .text import int_texts, json_bytes, lit, optional, qf, render, texts_batch
 
 INTEGRATORS = {"EULER": "Euler", "RK4": "RK4", "IMPLICIT": "implicit", "IMPLICITFAST": "implicitfast"}
 
@@ -170,7 +170,7 @@ def run_messages(items: list) -> list:
                         np.stack([np.asarray(run.effort, float)[steps] for _, run, _, _, _ in items]),
                         np.broadcast_to(time_all[steps][None, :, None], (len(items), n, 1)), dr], axis=2)
     texts = texts_batch(V)
-    rts = abs_texts_batch(rm, dr, [t[3 * nq + 1:] for t in texts])
+    rts = texts_batch(rm)
     sec, nsec, stp = int_texts(tns // 1_000_000_000, tns % 1_000_000_000, steps)
     stamp = ['{"timestamp":{"sec":', sec, ',"nsec":', nsec, "}"]
     jmax = np.argmax(np.where(np.isnan(rm), -np.inf, rm), axis=2) if nq else None  # R x n
@@ -197,7 +197,7 @@ def run_messages(items: list) -> list:
             pieces += [("," if j else "") + key, *optional(',"position":', pos[j]),
                        *optional(',"velocity":', vel[j]), *optional(',"effort":', eff[j]), "}"]
         msgs[L.JOINT_STATES] = (tns, steps, render(pieces + ["]}"], n))
-        # drift: the running max texts reuse the drift's own (|x| is x without its sign)
+        # drift
         pieces = stamp + [',"time":', tt, ',"step":', stp, ',"joints":[']
         for j, key in enumerate(ctx.joint_keys):
             pieces += [("," if j else "") + key + ',"drift":', dt[j], ',"max_abs":', rt[j], "}"]

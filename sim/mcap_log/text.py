@@ -1,34 +1,49 @@
-"""Numbers to JSON text in bulk: one %-template per message, floats written with ``repr`` (read back bit for bit)."""
+"""Numbers to JSON text in bulk: one %-template per message, floats in orjson's shortest text (read back bit for bit)."""
 
 from __future__ import annotations
 
-import itertools
 import json
-import math
 
 import numpy as np
 import orjson
 from eqcheck.analysis import drift_log as L
 
+_NUMPY = orjson.OPT_SERIALIZE_NUMPY
+
 
 # --------------------------------------------------------------------------------------
-# fast JSON: one % template per message, columns formatted with repr (round-trips exactly)
+# fast JSON: one % template per message, columns formatted by orjson in one pass (round-trips exactly)
 # --------------------------------------------------------------------------------------
 def _q(s: str) -> str:
     """A JSON string literal, ASCII only (so never a raw newline)."""
     return json.dumps(s, ensure_ascii=True)
 
 
+def float_texts(x) -> list[str]:
+    """The JSON text of every double of ``x`` (any shape, read in C order), in one orjson pass.
+
+    The shortest text that reads back as the same double (``0.00001``, ``1e16``,
+    ``-0.0``: orjson's spelling, the same values Python's ``repr`` spells ``1e-05``,
+    ``1e+16``); NaN and Infinity as ``null`` (the log's contract). JSON text of
+    numbers holds no comma, so the array's text splits into its values.
+    """
+    x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1)
+    if not x.size:
+        return []
+    return orjson.dumps(x, option=_NUMPY)[1:-1].decode().split(",")
+
+
 def lit(x: float) -> str:
-    return repr(float(x)) if math.isfinite(x) else "null"
+    """`float_texts` of one number."""
+    return orjson.dumps(float(x)).decode()
 
 
 def texts_batch(V: np.ndarray) -> list:
-    """JSON texts of the columns of each matrix of ``V`` (R x n x k): repr (exact), non-finite as null.
+    """JSON texts of the columns of each matrix of ``V`` (R x n x k): `float_texts` (exact), non-finite as null.
 
     Per matrix and column: one literal when the column is constant bit for bit
-    (it goes into the template), else a list of n texts. A few numpy passes and one
-    ``tolist`` for the whole stack; the per-value work is ``map(repr, ...)``.
+    (it goes into the template), else a list of n texts. Every value of the stack
+    is formatted in one orjson pass (column-major per matrix, then sliced).
     """
     V = np.ascontiguousarray(V, dtype=float)
     R, n, k = V.shape
@@ -36,76 +51,24 @@ def texts_batch(V: np.ndarray) -> list:
         return [["null"] * k for _ in range(R)]
     bits = V.view(np.int64)
     const = (bits == bits[:, :1]).all(axis=1).tolist()
-    first = V[:, 0].tolist()
-    bad = ~np.isfinite(V)
-    badcol = bad.any(axis=1).tolist()
-    cols = V.transpose(0, 2, 1).tolist()
+    texts = float_texts(V.transpose(0, 2, 1))  # matrix r, column j: texts[(r k + j) n : (r k + j + 1) n]
     out = []
+    a = 0
     for r in range(R):
         row = []
-        for j, (c, b) in enumerate(zip(const[r], badcol[r])):
-            if c:
-                row.append(lit(first[r][j]))
-                continue
-            txt = list(map(repr, cols[r][j]))
-            if b:
-                for i in np.flatnonzero(bad[r, :, j]).tolist():
-                    txt[i] = "null"
-            row.append(txt)
+        for c in const[r]:
+            row.append(texts[a] if c else texts[a:a + n])
+            a += n
         out.append(row)
     return out
 
 
-def _texts(V: np.ndarray) -> list:
-    """`texts_batch` of one matrix (n x k)."""
-    return texts_batch(np.asarray(V, dtype=float)[None])[0]
-
-
 def int_texts(*cols: np.ndarray) -> list:
-    """As `_texts` for integer columns (each (n,), n >= 1)."""
+    """As `texts_batch` for integer columns (each (n,), n >= 1): a literal when constant, else n texts."""
     out = []
     for c in cols:
         v = c.tolist()
         out.append(str(v[0]) if v[0] == v[-1] and (len(v) < 3 or np.all(c == v[0])) else list(map(str, v)))
-    return out
-
-
-def abs_texts_batch(values: np.ndarray, signed: np.ndarray, signed_texts: list) -> list:
-    """JSON texts of ``values`` (R x n x k, running maxima of |x|) reusing the texts of ``signed`` x.
-
-    repr(|x|) is repr(x) without its sign, so a running maximum that is the current
-    |x| (a growing drift) costs no float formatting, and one that has not changed
-    since the previous row reuses that row's text; only the others are formatted.
-    ``signed_texts``: per matrix, the `texts_batch` of ``signed``.
-    """
-    values = np.ascontiguousarray(values, dtype=float)
-    R, n, k = values.shape
-    if n == 0:
-        return [["null"] * k for _ in range(R)]
-    bits = values.view(np.int64)
-    const = (bits == bits[:, :1]).all(axis=1).tolist()
-    same = ((values == np.abs(signed)) & np.isfinite(values)).transpose(0, 2, 1).tolist()
-    cols = values.transpose(0, 2, 1).tolist()
-    out = []
-    for r in range(R):
-        row = []
-        for j, (c, col, st) in enumerate(zip(const[r], cols[r], signed_texts[r])):
-            if c:
-                row.append(lit(col[0]))
-                continue
-            txt = []
-            prev_v, prev_s = None, None
-            for v, eq, s in zip(col, same[r][j], itertools.repeat(st) if isinstance(st, str) else st):
-                if eq:
-                    s = s[1:] if s[0] == "-" else s
-                elif v == prev_v:
-                    s = prev_s
-                else:
-                    s = lit(v)
-                txt.append(s)
-                prev_v, prev_s = v, s
-            row.append(txt)
-        out.append(row)
     return out
 
 

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import functools
+import gc
 import hashlib
 import json
 from importlib.metadata import PackageNotFoundError, version
@@ -62,6 +64,23 @@ def _version(pkg: str) -> str:
         return "unknown"
 
 
+@contextlib.contextmanager
+def gc_paused():
+    """Python's cyclic garbage collector off for the block, as it was after (also on an exception).
+
+    Writing a log makes ~10^5 short-lived, acyclic objects (texts, lists, mcap's records): reference counting
+    frees every one of them, and the collections they trigger only walk the run's results again and again
+    (10-50 ms of a 256-case log, `benchmarks/README.md`).
+    """
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
 # --------------------------------------------------------------------------------------
 # the file
 # --------------------------------------------------------------------------------------
@@ -87,6 +106,12 @@ def write_log(results, *, scenario, log_dir, decimate=AUTO, claimed: bool = True
     the partial file is removed and the exception re-raised; a failed write (full
     disk, unusable ``log_dir``) is an `eqcheck.models.errors.OutputError`.
     """
+    with gc_paused():
+        return _write_log(results, scenario=scenario, log_dir=log_dir, decimate=decimate, claimed=claimed,
+                          name=name, chunk_size=chunk_size)
+
+
+def _write_log(results, *, scenario, log_dir, decimate, claimed, name, chunk_size) -> Path:
     from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
     decimate = check_decimate(decimate)
