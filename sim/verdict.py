@@ -26,13 +26,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from eqcheck.analysis.linear import Response
 from eqcheck.analysis.resolution import FLOOR_SHARE, MIN_STEPS, NONLINEAR, Horizon
 
-__all__ = ["PASS", "FAIL", "UNDECIDED", "Verdict", "judge", "judge_batch", "horizon_method", "residual_text", "LINEAR_DRIFT",
+__all__ = ["PASS", "FAIL", "UNDECIDED", "Unresolved", "Verdict", "judge", "judge_batch", "horizon_method", "residual_text", "LINEAR_DRIFT",
            "NONLINEAR", "LINEAR_WARN", "LINEAR_LIMIT", "USEFUL_SHARE", "implied_torque_error"]
 
 PASS, FAIL, UNDECIDED = "pass", "fail", "undecided"
@@ -42,6 +43,26 @@ LINEAR_DRIFT = 1e-3  # rad | m: the implied error is fitted while |drift| stays 
 # NONLINEAR (`analysis.resolution`, measured): the linear model's error is NONLINEAR x the drift amplitude
 LINEAR_WARN = 0.01  # warn when the resolution is uncertain by more than 1 % ...
 LINEAR_LIMIT = 0.1  # ... and call the case undecided beyond 10 %: the linear model no longer holds
+
+
+class Unresolved(NamedTuple):
+    """A joint whose torque errors the judged horizon resolves only above a tenth of that joint's torque scale
+    (an undecided verdict's reason): ``resolution`` and ``scale`` in ``unit`` (SI: 'N m' for a hinge, 'N' for a
+    slider), over ``seconds`` of judged horizon. `text` is the reason; a table in other units rewrites it
+    with the figures converted (`eqcheck.report.format.reasons_in_units`)."""
+
+    joint: str
+    resolution: float
+    scale: float
+    seconds: float
+    unit: str
+
+    def text(self, *, factor: float = 1.0, unit: str | None = None) -> str:
+        """The reason, the figures divided by ``factor`` and given in ``unit`` (default: SI, as stored)."""
+        u = f" {self.unit if unit is None else unit}" if (self.unit if unit is None else unit) else ""
+        return (f"the judged horizon ({self.seconds:.3g} s) resolves on {self.joint} only torque errors above "
+                f"{self.resolution / factor:.3g}{u}, more than {USEFUL_SHARE:g} x its torque scale "
+                f"{self.scale / factor:.3g}{u}")
 
 
 @dataclass(frozen=True)
@@ -77,6 +98,7 @@ class Verdict:
     residual: tuple[float, ...] = ()
     residual_floor: tuple[float, ...] = ()
     resolution_exact: bool = True
+    unresolved: Unresolved | None = None  # the joint an undecided verdict could not resolve (its reason's figures)
 
     @property
     def passed(self) -> bool:
@@ -228,6 +250,7 @@ def _decide(*, time, response, horizon, tolerance, tau_scale, linear_size, resid
     if diverged and represented:
         fails.append("the simulation diverged (non-finite state)")
     undecided, advice, warnings = [], [], []
+    unresolved = None
     if max_drift > tolerance:
         j = int(np.argmax(peak))
         name = joint_names[j] if joint_names is not None else f"joint #{j}"
@@ -260,10 +283,9 @@ def _decide(*, time, response, horizon, tolerance, tau_scale, linear_size, resid
             if blind.size:
                 j = int(blind[np.argmax(res[blind] / ts[blind])])
                 name = joint_names[j] if joint_names is not None else f"joint #{j}"
-                unit = {"rad": " N m", "m": " N"}.get(joint_units[j], "") if joint_units is not None else ""
-                undecided.append(f"the judged horizon ({horizon.seconds:.3g} s) resolves on {name} only torque "
-                                 f"errors above {res[j]:.3g}{unit}, more than {USEFUL_SHARE:g} x its torque scale "
-                                 f"{ts[j]:.3g}{unit}")
+                unit = {"rad": "N m", "m": "N"}.get(joint_units[j], "") if joint_units is not None else ""
+                unresolved = Unresolved(name, float(res[j]), float(ts[j]), float(horizon.seconds), unit)
+                undecided.append(unresolved.text())
                 advice.append(_horizon_advice(response, tolerance))
     size = tolerance if linear_size is None else linear_size
     nonlinear = NONLINEAR * size  # relative uncertainty of the resolution from the model's nonlinearity
@@ -299,6 +321,7 @@ def _decide(*, time, response, horizon, tolerance, tau_scale, linear_size, resid
         residual=tuple(float(x) for x in residual),
         residual_floor=tuple(float(x) for x in residual_floor),
         resolution_exact=horizon.exact,
+        unresolved=unresolved if state == UNDECIDED else None,
     )
 
 

@@ -209,6 +209,21 @@ def test_3_a_joint_whose_own_torque_the_horizon_cannot_resolve_makes_the_case_un
     assert v.verdict == "undecided" and any("on joint2 only torque errors above" in x for x in v.reasons), v.reasons
     assert judged(20 * res[1]).verdict == "pass"
     assert judged(0.0).verdict == "pass"
+    # the reason in a table's units (N*mm): the same figures x 1000, the other reasons untouched
+    from types import SimpleNamespace
+
+    from eqcheck.report.format import reasons_in_units
+
+    u = v.unresolved
+    assert u.joint == "joint2" and u.unit == "N m" and u.scale == 5 * res[1] and u.text() in v.reasons
+    run = SimpleNamespace(saturated=(), saturation=(), verdict=v)
+    shown = reasons_in_units(run, [*v.reasons, "other"], length=0.001, length_unit="mm")
+    assert shown[-1] == "other" and u.text() not in shown
+    mm = next(x for x in shown if "on joint2" in x)
+    assert f"above {1000 * u.resolution:.3g} N*mm" in mm and f"torque scale {1000 * u.scale:.3g} N*mm" in mm, mm
+    assert reasons_in_units(run, list(v.reasons), length=1.0, length_unit="m") == [
+        u.text(unit="N*m") if x == u.text() else x for x in v.reasons]
+    assert judged(20 * res[1]).unresolved is None, "a pass has nothing unresolved"
 
 
 def test_3_text_shows_undecided_and_exit_status_is_1(tmp_path):

@@ -154,10 +154,13 @@ def fquantity(values, units, digits: int = 6, *, missing: str = "n/a") -> str:
 
 def reasons_in_units(run, reasons, *, length: float, length_unit: str) -> list[str]:
     """A run's verdict ``reasons`` with each saturation (the run's `sim.check.Saturation`, whose SI message the
-    reasons hold) in the units of the tables: N*<length_unit> (revolute; ``length`` m per unit) or N; the other
-    reasons as they are."""
-    sats = dict(zip(run.saturated, run.saturation))
-    return [sats[x].text(length=length, length_unit=length_unit) if x in sats else x for x in reasons]
+    reasons hold) and the joint an undecided horizon cannot resolve (`sim.verdict.Unresolved`) in the units of
+    the tables: N*<length_unit> (revolute; ``length`` m per unit) or N; the other reasons as they are."""
+    local = {si: sat.text(length=length, length_unit=length_unit) for si, sat in zip(run.saturated, run.saturation)}
+    blind = getattr(run.verdict, "unresolved", None)
+    if blind is not None and blind.unit == "N m":  # a slider's N is the tables' unit already
+        local[blind.text()] = blind.text(factor=length, unit=f"N*{length_unit}")
+    return [local.get(x, x) for x in reasons]
 
 
 def drift_unit(kinds) -> str:
