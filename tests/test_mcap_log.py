@@ -594,3 +594,83 @@ def test_per_step_float_texts_round_trip_bit_for_bit():
     wrong = np.nextafter(x[:1000], np.inf)
     assert not np.array_equal(np.array([json.loads(t) for t in float_texts(wrong)]).view(np.uint64),
                               x[:1000].view(np.uint64))
+
+
+def test_running_max_covers_unlogged_steps_and_nan(results, scenario, tmp_path):
+    """The drift messages' running max of |drift| is over every step, the unlogged ones too, NaN (diverged)
+    skipped; the metadata's max up to the horizon propagates NaN (null) and its full-run max skips it. A spike at
+    an unlogged step and a NaN between logged steps; the control: the logged steps alone miss the spike."""
+    from eqcheck.sim.mcap_log import write_log
+
+    r = next(r for r in results if r.arm.nq >= 2)
+    drift = np.array(r.analytic.drift)
+    drift[10, 1] = -5.0  # not a multiple of 7: never logged with decimate=7
+    drift[12:, 0] = np.nan
+    bad = dataclasses.replace(r, analytic=dataclasses.replace(r.analytic, drift=drift))
+    p = write_log([bad], scenario=scenario, log_dir=tmp_path, decimate=7)
+    c = load_log(p)[r.case.name]
+    rl = c.runs["analytic"]
+    assert 10 not in rl.step.tolist() and 12 not in rl.step.tolist()
+    absd = np.abs(drift)
+    assert np.array_equal(rl.max_abs, np.fmax.accumulate(absd, axis=0)[rl.step])
+    assert rl.max_abs[-1, 1] == 5.0 and np.isfinite(rl.max_abs[:, 0]).all()
+    assert np.max(absd[rl.step, 1]) < 5.0, "control: sampling the logged steps would miss the spike"
+    time = np.asarray(r.analytic.time)
+    k_h = int(np.searchsorted(time, r.analytic.verdict.horizon + 1e-12, side="right"))
+    want = np.maximum.accumulate(absd, axis=0)[k_h - 1]
+    meta = c.runs["analytic"].meta
+    assert [None if np.isnan(x) else x for x in want.tolist()] == meta["max_drift_per_joint"]
+    assert k_h - 1 < 12 or meta["max_drift_per_joint"][0] is None
+    assert meta["max_drift_per_joint_full"] == np.fmax.reduce(absd, axis=0).tolist()
+
+
+def test_cases_sharing_loads_share_scene_text_but_not_names(results, scenario, tmp_path):
+    """Cases with the same loads reuse one load-entity text (`scene._load_entities`, cached per arm and loads);
+    each case's scene is the one it gets written alone, its own name in it. Control: loads that differ only by
+    the sign of a zero (-0.0) are not taken for the same (their text differs)."""
+    from mcap.reader import make_reader
+
+    import eqcheck.sim.mcap_log.scene as S
+    from eqcheck.sim.mcap_log import write_log
+
+    r = next(r for r in results if r.loads and any(c == 0.0 for c in r.loads[0].force))
+    twin = dataclasses.replace(r, case=dataclasses.replace(r.case, name=r.case.name + "_twin"))
+    k = next(i for i, c in enumerate(r.loads[0].force) if c == 0.0)
+    force = list(r.loads[0].force)
+    force[k] = -0.0
+    signed = dataclasses.replace(r, case=dataclasses.replace(r.case, name=r.case.name + "_signed"),
+                                 loads=(dataclasses.replace(r.loads[0], force=tuple(force)),) + tuple(r.loads[1:]))
+
+    def scenes(path):
+        with open(path, "rb") as f:
+            return {ch.topic: json.loads(m.data) for _, ch, m in make_reader(f).iter_messages()
+                    if ch.topic.endswith("/scene")}
+
+    built = []
+    original = S._load_entities
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(S, "_load_entities", lambda *a: built.append(a[0].case.name) or original(*a))
+        together = scenes(write_log([r, twin, signed], scenario=scenario, log_dir=tmp_path / "all", claimed=False))
+    assert built == [r.case.name, signed.case.name], "the twin reuses the first case's text, the -0.0 one does not"
+    for x in (r, twin, signed):
+        alone = scenes(write_log([x], scenario=scenario, log_dir=tmp_path / x.case.name, claimed=False))
+        (topic, scene), = alone.items()
+        assert together[topic] == scene
+        loads = [e for e in scene["entities"] if e["id"].startswith("load")]
+        assert loads and all({"key": "case", "value": x.case.name} in e["metadata"] for e in scene["entities"])
+    sign = [e for e in together[f"/{signed.case.name}/scene"]["entities"] if e["id"] == "load0"][0]
+    assert {"key": "force_N", "value": str(force)} in sign["metadata"]
+
+
+def test_metadata_texts_are_json_text_of_each_value():
+    """`json_texts` (the metadata records' values) is `json_text` of every value, the fallback for what orjson
+    refuses (an int beyond 64 bits) included; non-finite values null."""
+    from eqcheck.sim.mcap_log.text import json_text, json_texts
+
+    d = {"a": 1e-5, "b": [np.nan, 2.5], "c": np.arange(3.0), "d": {"x": None, 3: "y"}, "e": "t\u00e9xt"}
+    assert json_texts(d) == {k: json_text(v) for k, v in d.items()}
+    assert json_texts(d)["b"] == "[null,2.5]" and list(json_texts(d)) == list(d)
+    big = dict(d, n=2**70)
+    got = json_texts(big)
+    assert got == {k: json_text(v) for k, v in big.items()} and json.loads(got["n"]) == 2**70
+    assert json.loads(got["a"]) == 1e-5 and json.loads(got["c"]) == [0.0, 1.0, 2.0]

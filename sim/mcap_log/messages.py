@@ -147,8 +147,9 @@ def case_kinematics(contexts) -> None:
 # --------------------------------------------------------------------------------------
 def run_messages(items: list) -> list:
     """Messages of many runs: ``items`` [(ctx, run, label, steps, tf)], all with the same steps, tf steps, time
-    grid and number of joints. Returns per item ({kind: (log times ns, sequences, [bytes])}, running max of |drift|
-    (nt x nq) skipping NaN as in the messages, and propagating NaN as the metadata's max drift).
+    grid and number of joints. Returns per item ({kind: (log times ns, sequences, [bytes])}, the max of |drift|
+    over every step skipping NaN (nq,: the last drift message's), |drift| at every step (nt x nq: the metadata's
+    max drift up to the horizon, NaN once diverged, is its max over the steps before the horizon)).
 
     joint_states and drift at every logged step, tf at those of the steps ``tf``
     (a subset of them) that `CaseContext` keeps; sequence = simulation step.
@@ -160,10 +161,12 @@ def run_messages(items: list) -> list:
     time_all = np.asarray(run0.time, float)
     tns = np.rint(time_all[steps] * 1e9).astype(np.int64)
     drift_full = np.abs(np.stack([np.asarray(run.drift, float) for _, run, _, _, _ in items]))  # R x nt x nq
-    runmax_full = np.fmax.accumulate(drift_full, axis=1)  # the messages' running max: NaN (diverged) skipped
-    maxabs = np.maximum.accumulate(drift_full, axis=1)  # the metadata's max |drift| so far: NaN once diverged
     dr = np.stack([np.asarray(run.drift, float)[steps] for _, run, _, _, _ in items])
-    rm = runmax_full[:, steps]
+    # the messages' running max over every step, NaN (diverged) skipped, at the logged steps: the max of each
+    # stretch of steps ending at a logged one (after the previous), accumulated over the stretches (max is exact)
+    rm = np.fmax.accumulate(np.fmax.reduceat(drift_full[:, :steps[-1] + 1], np.r_[0, steps[:-1] + 1], axis=1),
+                            axis=1)
+    runmax_last = np.fmax.reduce(drift_full, axis=1)  # R x nq: over every step, whichever are logged
     # q, qdot, effort, time, drift of every run: R x n x (4 nq + 1)
     V = np.concatenate([np.stack([np.asarray(run.q, float)[steps] for _, run, _, _, _ in items]),
                         np.stack([np.asarray(run.qdot, float)[steps] for _, run, _, _, _ in items]),
@@ -235,5 +238,5 @@ def run_messages(items: list) -> list:
                        pt[ip[0]], ',"y":', pt[ip[1]], ',"z":', pt[ip[2]], '},"rotation":{"x":', pt[ir[0]], ',"y":',
                        pt[ir[1]], ',"z":', pt[ir[2]], ',"w":', pt[ir[3]], "}}"]
         msgs[L.TRANSFORMS] = (tf_ns, tf, render(pieces + ["]}"], m))
-        out.append((msgs, runmax_full[i], maxabs[i]))
+        out.append((msgs, runmax_last[i], drift_full[i]))
     return out

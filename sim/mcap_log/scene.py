@@ -161,6 +161,19 @@ def _scene_text(ctx: CaseContext, cache: dict) -> str:
         L0 = _arm_scale(arm)
         cache[id(arm)] = (arm, L0, _body_entities(arm, L0))  # the arm is kept: its id is not reused meanwhile
     _, L0, bodies = cache[id(arm)]
+    # the load entities depend on the arm and the loads only (the case name is a placeholder): the cases of a
+    # scenario often share their loads. The key holds the loads' bits (-0.0 is not 0.0: its text differs)
+    key = (id(arm), tuple((ld.body, np.array(ld.force + ld.moment, float).tobytes(), spec.kind, repr(spec.mass))
+                          for ld, spec in zip(r.loads, r.case.loads)))
+    if key not in cache:
+        cache[key] = _load_entities(r, arm, L0)
+    body_text = bodies.replace(json_text(_CASE_NAME), json_text(r.case.name))
+    loads = cache[key].replace(json_text(_CASE_NAME), json_text(r.case.name))
+    return '{"deletions":[],"entities":[' + body_text + ("," if body_text and loads else "") + loads + "]}"
+
+
+def _load_entities(r, arm, L0: float) -> str:
+    """The JSON text of the load entities of a case (placeholders for the case, run and frames)."""
     entities = []
     fmax = max([math.hypot(*ld.force) for ld in r.loads] + [1e-300])
     mmax = max([math.hypot(*ld.moment) for ld in r.loads] + [1e-300])
@@ -186,12 +199,10 @@ def _scene_text(ctx: CaseContext, cache: dict) -> str:
         texts.append({"pose": _IDENTITY, "billboard": True, "font_size": 14.0, "scale_invariant": True,
                       "color": _color(0.85, 0.1, 0.1),
                       "text": f"{what} {i} on {arm.bodies[ld.body].name}: |F| = {f:.4g} N, |M| = {m:.4g} N m"})
-        meta = {"case": r.case.name, "run": _RUN_LABEL, "body": arm.bodies[ld.body].name,
+        meta = {"case": _CASE_NAME, "run": _RUN_LABEL, "body": arm.bodies[ld.body].name,
                 "force_N": list(ld.force), "moment_Nm": list(ld.moment), "kind": spec.kind}
         if spec.kind == "payload":
             meta["mass_kg"] = spec.mass
         entities.append(_entity(f"{_RUN_PREFIX}/load{i}", f"load{i}", meta,
                                 arrows=arrows, texts=texts))
-    loads = json_text(entities)[1:-1]
-    body_text = bodies.replace(json_text(_CASE_NAME), json_text(r.case.name))
-    return '{"deletions":[],"entities":[' + body_text + ("," if body_text and loads else "") + loads + "]}"
+    return json_text(entities)[1:-1]

@@ -131,3 +131,12 @@ def json_bytes(obj) -> bytes:
 def json_text(obj) -> str:
     """`json_bytes` as text."""
     return json_bytes(obj).decode()
+
+
+def json_texts(d: dict) -> dict[str, str]:
+    """{key: `json_text` of its value} (MCAP metadata: every value a JSON string), orjson called directly."""
+    dumps = orjson.dumps
+    try:
+        return {k: dumps(v, default=_plain, option=_ORJSON).decode() for k, v in d.items()}
+    except TypeError:  # a value orjson refuses: each value through `json_text` and its fallback
+        return {k: json_text(v) for k, v in d.items()}

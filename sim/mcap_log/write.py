@@ -21,7 +21,7 @@ from .messages import CaseContext, case_kinematics, run_messages
 from .scene import scene_bytes
 from .schemas import SCHEMAS
 from .steps import AUTO, AUTO_FRAMES, TF_PERIOD, check_decimate, log_steps, tf_steps
-from .text import json_text
+from .text import json_texts
 
 CHUNK_SIZE = 1024 * 1024  # uncompressed bytes per chunk (~150 KiB zstd): small enough that a truncated log keeps most of its chunks
 
@@ -53,7 +53,7 @@ def _verdict_json(v) -> dict:
 
 def _meta_strings(d: dict) -> dict[str, str]:
     """MCAP metadata values are strings: every value JSON-encoded (non-finite -> null)."""
-    return {k: json_text(v) for k, v in d.items()}
+    return json_texts(d)
 
 
 @functools.lru_cache(maxsize=None)
@@ -176,7 +176,7 @@ def _write_log(results, *, scenario, log_dir, decimate, claimed, name, chunk_siz
             wrench_channel = None
             for label, (run, steps, d, tf) in plan.items():
                 nt = len(run.time)
-                msgs, runmax, maxabs = messages[id(ctx), label]
+                msgs, runmax, absdrift = messages[id(ctx), label]
                 topics = {L.WRENCHES: L.topic(prefix, "analytic", L.WRENCHES)}  # the loads: one topic per case
                 for kind in (L.SCENE, L.WRENCHES) + L.PER_STEP + (L.TRANSFORMS,):
                     if kind == L.WRENCHES and wrench_channel is not None:
@@ -201,8 +201,8 @@ def _write_log(results, *, scenario, log_dir, decimate, claimed, name, chunk_siz
                     "verdict": _verdict_json(run.verdict), "topics": topics, "nt": nt,
                     "steps_logged": len(steps), "decimate": d, "tf_steps_logged": len(msgs[L.TRANSFORMS][2]),
                     "frames": {b: L.frame_id(prefix, label, b) for b in ctx.body_names},
-                    "max_drift_per_joint": maxabs[k_h - 1].tolist() if r.arm.nq and k_h else [],
-                    "max_drift_per_joint_full": runmax[-1].tolist() if r.arm.nq else [],
+                    "max_drift_per_joint": np.max(absdrift[:k_h], axis=0).tolist() if r.arm.nq and k_h else [],
+                    "max_drift_per_joint_full": runmax.tolist() if r.arm.nq else [],
                 }
             w.add_metadata(L.CASE_METADATA, _meta_strings(_case_meta(r, ctx, prefix, decimate, runs_meta,
                                                                       run_meta, hashes)))
