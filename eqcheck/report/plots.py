@@ -138,6 +138,12 @@ class DriftPlots:
 
     def save(self, result, out, *, title: str = "") -> Path:
         """Draw the drift plot of ``result`` and write it to ``out`` (a palette PNG). Returns the path."""
+        import matplotlib
+
+        with matplotlib.rc_context({"text.hinting": TEXT_HINTING}):  # measured and drawn alike
+            return self._save(result, out, title=title)
+
+    def _save(self, result, out, *, title: str) -> Path:
         ax = self._axes()
         draw_panel(ax, result_panel(result, title=title), legend="below", fontsize=6.5)
         fig = self.fig
@@ -152,6 +158,9 @@ class DriftPlots:
         return save_figure(fig, out, dpi=self.dpi, palette=64)  # a palette PNG is a fraction of the size
 
 
+# FreeType's hinting off for the report's plots: matplotlib 3.11 renders text glyph by glyph, and a hinted glyph
+# costs twice an unhinted one (text was ~3/4 of a drift plot's drawing); the letters are as legible at this size
+TEXT_HINTING = "no_hinting"
 DRAW_CEILING = 1e100  # rad | m: drifts beyond it (a run that diverged) are drawn at it
 MINOR_DECADES = 6  # a log axis spanning more decades has no minor ticks (matplotlib drops them above 10)
 
@@ -178,6 +187,11 @@ def save_figure(fig, path, *, dpi: int, palette: int | None = None) -> Path:
     return write_atomic(path, data)
 
 
+# zlib level of the palette PNGs: level 6 writes a drift plot in 1.3 ms, ``optimize`` (level 9 and more) in 11 ms
+# for 11 % fewer bytes (10.3 vs 9.2 kB, the shipped report's plots, measured)
+PNG_LEVEL = 6
+
+
 def palette_png(fig, *, dpi: int, colors: int) -> bytes | None:
     """``fig`` drawn at ``dpi`` and written as a PNG of ``colors`` colours (Pillow's median cut, no dithering),
     straight from the canvas' pixels (the same pixels savefig would write; no PNG encoded and decoded on the
@@ -195,7 +209,7 @@ def palette_png(fig, *, dpi: int, colors: int) -> bytes | None:
         out = io.BytesIO()
         Image.fromarray(np.ascontiguousarray(rgb)).quantize(
             colors=colors, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(
-            out, format="PNG", optimize=True)
+            out, format="PNG", compress_level=PNG_LEVEL)
         return out.getvalue()
     except Exception:  # no Pillow, or it failed: keep the full-colour PNG
         return None
