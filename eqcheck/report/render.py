@@ -25,7 +25,8 @@ What a picture shows (child process, `_render_job`):
 * every moving body's centre of mass as a sphere, and with gravity on its weight
   m g as a grey arrow (so the gravity direction is in the picture);
 * labels, the gravity direction and a length scale bar, drawn over the rendered
-  image with matplotlib (Agg), which also writes the PNG.
+  image with Pillow (`eqcheck.report.overlay`, no matplotlib in the child), which
+  also writes the PNG.
 
 Overlays are drawn in front of the arm: orthographic projection along the view
 axis does not move a point in the image when it is shifted along that axis, so
@@ -41,6 +42,8 @@ import sys
 import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+
+from .overlay import COM_RGBA, FORCE_RGBA, MOMENT_RGBA, WEIGHT_RGBA
 
 BACKENDS = ("egl", "osmesa")
 
@@ -112,7 +115,7 @@ def render_poses(jobs: list[PoseJob], *, width: int = 480, height: int = 360, ba
 
 class EarlyChild:
     """A renderer child started before its jobs exist (`prestart_render`): it imports MuJoCo, makes its GL
-    context and imports matplotlib while the parent is still checking, then waits for the path of its job file
+    context and imports Pillow while the parent is still checking, then waits for the path of its job file
     on stdin (`start_render(..., early=...)` sends it)."""
 
     def __init__(self, backend: str):
@@ -285,10 +288,6 @@ def _one_line(e: BaseException) -> str:
 # ======================================================================================
 # child side (MUJOCO_GL is already set in the environment)
 # ======================================================================================
-FORCE_RGBA = (0.85, 0.05, 0.05, 1.0)
-WEIGHT_RGBA = (0.35, 0.35, 0.35, 1.0)
-MOMENT_RGBA = (0.55, 0.1, 0.75, 1.0)
-COM_RGBA = (1.0, 0.8, 0.0, 1.0)
 
 
 def _child_main(job_arg: str) -> int:
@@ -343,14 +342,16 @@ def _probe_gl(mujoco) -> str:
 
 
 def _warm_up_drawing() -> None:
-    """Import what the overlays are drawn with (matplotlib's Figure and Agg canvas, Pillow) before the jobs come."""
+    """Import what the overlays are drawn with (Pillow, `eqcheck.report.overlay`) and open their fonts before the
+    jobs come."""
     try:
-        import matplotlib
+        from .overlay import Canvas
 
-        matplotlib.use("Agg")
-        from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: F401
-        from matplotlib.figure import Figure  # noqa: F401
-        from PIL import Image  # noqa: F401
+        import numpy as np
+
+        c = Canvas(np.zeros((4, 4, 3), np.uint8))
+        for size, bold in ((7, False), (8, False), (8, True)):
+            c.text(0, 0, "c", size=size, bold=bold)
     except Exception:  # the first picture reports it
         pass
 
@@ -642,8 +643,10 @@ def _render_job(job: dict, model, rend, arm, *, width: int, height: int) -> None
         du, dv = float(np.dot(x, right)) - cu, float(np.dot(x, up)) - cv
         return width / 2 + du / half_w * width / 2, height / 2 - dv / half_h * height / 2
 
-    _compose(job, img, width, height, pix=pix, arrows=arrows, rings=rings, coms=coms, weights=weights,
-             fscale=fscale, half_w=half_w, gdir=(float(gvec @ right), float(gvec @ up)), n=n)
+    from .overlay import compose_picture
+
+    compose_picture(job, img, width, height, pix=pix, arrows=arrows, rings=rings, coms=coms, weights=weights,
+                    fscale=fscale, half_w=half_w, gdir=(float(gvec @ right), float(gvec @ up)))
 
 
 def _geom_half_extent(model, gi, R, right, up):
@@ -744,125 +747,6 @@ def _add_ring(scn, c, axis, r, width, rgba, *, view_n, right, up):
     _add_arrow(scn, start, tip, width * 3.5, rgba)
 
 
-def _compose(job, img, width, height, *, pix, arrows, rings, coms, weights, fscale, half_w, gdir, n):
-    """Labels, gravity direction, scale bar and legend over the rendered image; writes the PNG."""
-    import numpy as np
-
-    dpi = 100
-    fig, ax = _overlay_axes(width, height, dpi)
-    fs = 7
-    box = dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.75)
-    for a, b, rgba, label in arrows:
-        if label:
-            (xa, ya), (x, y) = pix(a), pix(b)
-            d = np.array([x - xa, y - ya])
-            d = d / np.linalg.norm(d) if np.linalg.norm(d) > 0 else np.array([1.0, 0.0])
-            ax.text(x + 11 * d[0], y + 9 * d[1], label, color=rgba[:3], fontsize=fs + 1, fontweight="bold",
-                    ha="center", va="center", bbox=box)
-    for c, axis, r, rgba, label in rings:
-        x, y = pix(c)
-        dx = r / half_w * width / 2
-        if label:
-            ax.text(x - dx * 0.85, y - dx * 0.85, label, color=rgba[:3], fontsize=fs + 1, fontweight="bold",
-                    ha="right", va="bottom", bbox=box)
-    for k, (c, m) in enumerate(coms):
-        x, y = pix(c)
-        ax.text(x + 5, y + 11, f"c{k + 1}", color="#806000", fontsize=fs, bbox=box)
-    # title
-    if job.get("title"):
-        ax.text(6, 6, job["title"], fontsize=fs + 1, va="top", ha="left", bbox=box)
-    # gravity direction (top right, in the title band)
-    g = np.asarray(gdir, float)
-    gx, gy = width - 22, 20
-    if job["gravity"] and np.linalg.norm(g) > 1e-9:
-        d = g / np.linalg.norm(g) * 13
-        ax.annotate("", xy=(gx + d[0], gy - d[1]), xytext=(gx - d[0], gy + d[1]),
-                    arrowprops=dict(arrowstyle="-|>", color="black", lw=1.5))
-        ax.text(gx - 10, gy, "gravity", fontsize=fs, ha="right", va="center")
-    else:
-        ax.text(width - 6, 8, "gravity off", fontsize=fs, ha="right", va="top", bbox=box)
-    # scale bar (bottom left): a round length in the scenario's unit
-    unit, per = job.get("length_unit", "m"), float(job.get("length_scale", 1.0))
-    world_per_px = half_w * 2 / width
-    target = world_per_px * width * 0.22 / per
-    bar = _round_length(target)
-    px = bar * per / world_per_px
-    y0 = height - 12
-    ax.plot([8, 8 + px], [y0, y0], color="black", lw=2, solid_capstyle="butt")
-    ax.text(8 + px / 2, y0 - 4, f"{bar:g} {unit}", fontsize=fs, ha="center", va="bottom")
-    # legend (bottom right)
-    items = []
-    if any(rgba == FORCE_RGBA for _, _, rgba, _ in arrows):
-        items.append(("force on the arm", FORCE_RGBA))
-    if weights:
-        items.append(("weight m g", WEIGHT_RGBA))
-    if rings:
-        items.append(("couple (right-hand sense)", MOMENT_RGBA))
-    items.append(("centre of mass", COM_RGBA))
-    text_y = height - 8
-    for label, rgba in reversed(items):
-        ax.text(width - 8, text_y, "\u25A0", color=rgba[:3], fontsize=fs + 1, ha="right", va="bottom")
-        ax.text(width - 22, text_y, label, fontsize=fs, ha="right", va="bottom")
-        text_y -= 11
-    if fscale > 0 and arrows:
-        fbar = _round_length(0.25 * half_w * 2 / fscale)
-        ax.text(8, y0 - 16, f"arrows: {fbar:g} N = {fbar * fscale / per:.3g} {unit}", fontsize=fs, ha="left",
-                va="bottom")
-    out = Path(job["out"])
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.canvas.draw()
-    over = np.asarray(fig.canvas.buffer_rgba())  # the overlays on a transparent canvas (straight alpha)
-    alpha = over[:, :, 3:4].astype(np.float32) / 255.0
-    rgb = np.asarray(img[:, :, :3], np.float32) * (1.0 - alpha) + over[:, :, :3] * alpha  # drawn over the picture
-    rgb = np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
-    try:
-        from PIL import Image
-
-        im = Image.fromarray(rgb).quantize(colors=PICTURE_COLOURS, method=Image.Quantize.MEDIANCUT,
-                                           dither=Image.Dither.NONE)  # flat colours: a few tens of kB
-        im.save(out, format="PNG", optimize=True)
-    except ImportError:  # no Pillow: matplotlib writes the full-colour PNG
-        import matplotlib.image
-
-        matplotlib.image.imsave(out, rgb)
-
-
-_OVERLAYS: dict = {}
-
-
-def _overlay_axes(width: int, height: int, dpi: int):
-    """ONE transparent figure and axes (pixel coordinates, y down) for the overlays of every picture of this size:
-    made once (an axes costs more to make than the overlays to draw), emptied for each picture."""
-    hit = _OVERLAYS.get((width, height))
-    if hit is None:
-        from eqcheck.report.plots import new_figure
-
-        fig = new_figure(width, height, dpi=dpi, layout=None)
-        fig.patch.set_alpha(0.0)
-        ax = fig.add_axes((0, 0, 1, 1))
-        ax.set_xlim(0, width)
-        ax.set_ylim(height, 0)
-        ax.axis("off")
-        hit = _OVERLAYS[(width, height)] = (fig, ax)
-    fig, ax = hit
-    for artist in (*ax.texts, *ax.lines, *ax.patches, *ax.collections, *ax.images):
-        artist.remove()
-    return fig, ax
-
-
-def _round_length(x: float) -> float:
-    import math
-
-    if not (x > 0):
-        return 1.0
-    e = math.floor(math.log10(x))
-    for m in (5, 2, 1):
-        if m * 10 ** e <= x:
-            return m * 10 ** e
-    return 10 ** e
-
-
-PICTURE_COLOURS = 96
 
 
 if __name__ == "__main__":
