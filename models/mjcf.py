@@ -30,8 +30,12 @@ _GEOM = {
 }
 
 
-def build_spec(arm: ArmModel, *, timestep: float = 0.001) -> mujoco.MjSpec:
-    """An `mujoco.MjSpec` of the arm: SI, radians, explicit inertials, non-colliding visuals."""
+def build_spec(arm: ArmModel, *, timestep: float = 0.001, visuals: bool = True) -> mujoco.MjSpec:
+    """An `mujoco.MjSpec` of the arm: SI, radians, explicit inertials, non-colliding visuals.
+
+    ``visuals=False``: no geoms and no sites (the joint frames and centres of mass shown in a viewer): the
+    same dynamics bit for bit (the inertials are explicit and nothing collides), without the cost of placing
+    them at every step; what the equilibrium check simulates."""
     spec = mujoco.MjSpec()
     spec.modelname = arm.name or "arm"
     spec.comment = f"Built by eqcheck from {arm.source or 'an ArmModel'}. Units: SI (m, kg, s, rad)."
@@ -88,10 +92,12 @@ def build_spec(arm: ArmModel, *, timestep: float = 0.001) -> mujoco.MjSpec:
             sj.stiffness = [j.stiffness, 0.0, 0.0]
             sj.frictionloss = j.frictionloss
             sj.armature = j.armature
-            sb.add_site(name=f"{j.name}_frame", pos=list(j.anchor))
-        sb.add_site(name=f"{b.name}_com", pos=list(b.com))
-        for k, g in enumerate(b.geoms or _default_geoms(arm, i, scale)):
-            _add_geom(spec, sb, g, f"{b.name}_geom{k}")
+            if visuals:
+                sb.add_site(name=f"{j.name}_frame", pos=list(j.anchor))
+        if visuals:
+            sb.add_site(name=f"{b.name}_com", pos=list(b.com))
+            for k, g in enumerate(b.geoms or _default_geoms(arm, i, scale)):
+                _add_geom(spec, sb, g, f"{b.name}_geom{k}")
         bodies.append(sb)
 
     for m in arm.motors:

@@ -175,7 +175,9 @@ class CheckModel:
 def _spec_for(path: Path | None, arm: ArmModel) -> mujoco.MjSpec:
     if path is not None and model_format(path) == "mjcf":
         return read_mjcf_spec(path)  # the same spec the arm description was read from
-    return build_spec(arm)  # CAD and URDF: the project's builder from the arm description (names kept)
+    # CAD and URDF: the project's builder from the arm description (names kept), without the visuals: its
+    # inertials are explicit and its geoms never collide, so they change nothing but the cost of a step
+    return build_spec(arm, visuals=False)
 
 
 def prepare(arm: ArmModel, *, path: str | Path | None = None, timestep: float = 0.001) -> CheckModel:

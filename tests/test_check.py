@@ -202,6 +202,49 @@ def test_rollout_equals_plain_step_loop(arms):
             np.testing.assert_array_equal(run_a.qdot, run_b.qdot)
 
 
+def test_the_check_model_of_a_cad_arm_drops_its_visuals_and_nothing_else(arms, monkeypatch):
+    """A CAD arm's check model has no geoms and no sites (`build_spec(visuals=False)`: placing them was ~7 % of
+    a step), and simulates bit for bit as the same check model built with them (RR and PR arms, off-centre
+    loads, off equilibrium so that they move); the control: that model does have geoms and sites."""
+    import eqcheck.sim.model as sim_model
+    from eqcheck.models.mjcf import build_spec
+    from eqcheck.sim.rollout import simulate_steps
+
+    pr = textwrap.dedent("""
+        model = "pr.toml"
+        [units]
+        length = "mm"
+        angle = "deg"
+        [[case]]
+        name = "pr"
+        q = [120, 45]
+        [[case.load]]
+        body = "arm"
+        point = [400, 0, 0]
+        force = [0.8, -0.5, 0]
+        """)
+    for body in (BASIC, pr):
+        sc = load_scenario(scenario(arms, body))
+        case = sc.cases[0]
+        arm = sc.arm(case)
+        lean = prepare(arm, path=case.model_path, timestep=case.timestep)
+        with monkeypatch.context() as m:
+            m.setattr(sim_model, "build_spec", lambda arm, visuals=True: build_spec(arm, visuals=True))
+            full = prepare(arm, path=case.model_path, timestep=case.timestep)
+        assert lean.model.ngeom == 0 and lean.model.nsite == 0
+        assert full.model.ngeom > 0 and full.model.nsite > 0
+        assert (lean.drive, lean.scale, lean.notes) == (full.drive, full.scale, full.notes)
+        for f in ("body_mass", "body_inertia", "body_ipos", "body_iquat", "body_pos", "body_quat", "dof_armature"):
+            np.testing.assert_array_equal(getattr(lean.model, f), getattr(full.model, f), err_msg=f)
+        item = prepare_case(case, arm, lean)
+        ctrl = np.zeros(lean.model.nu)
+        ctrl[list(lean.drive)] = 1.01 * np.asarray(item.tau_eq) / np.asarray(lean.scale)
+        qpos = lean.names.qpos(item.q_sim)
+        a = simulate_steps(lean.model, qpos, ctrl, item.xfrc, 300)
+        b = simulate_steps(full.model, qpos, ctrl, item.xfrc, 300)
+        assert np.array_equal(a, b) and np.ptp(a[:, 1]) > 0
+
+
 def test_prismatic_case_holds_and_wrong_force_fails(arms):
     text = """
     model = "pr.toml"
