@@ -674,3 +674,30 @@ def test_metadata_texts_are_json_text_of_each_value():
     got = json_texts(big)
     assert got == {k: json_text(v) for k, v in big.items()} and json.loads(got["n"]) == 2**70
     assert json.loads(got["a"]) == 1e-5 and json.loads(got["c"]) == [0.0, 1.0, 2.0]
+
+
+def test_max_drift_up_to_the_horizon_only(results, scenario, tmp_path):
+    """The metadata's max |drift| per joint is over the steps up to the verdict's horizon (a spike just after it
+    is left out, NaN before it is kept), the full-run max and the messages' running max over every step; a
+    horizon at t = 0 gives the first state's."""
+    from eqcheck.sim.mcap_log import write_log
+
+    r = next(r for r in results if r.arm.nq >= 2)
+    time = np.asarray(r.analytic.time)
+    drift = np.array(r.analytic.drift)
+    drift[12, 0] = np.nan
+    drift[31, 1] = 7.0  # just after the horizon (step 30), not logged with decimate=7
+    drift[29, 1] = -6.0  # just before it, not logged either
+    cases = []
+    for name, horizon in (("h30", time[30]), ("h0", 0.0)):
+        v = dataclasses.replace(r.analytic.verdict, horizon=float(horizon))
+        cases.append(dataclasses.replace(r, case=dataclasses.replace(r.case, name=name),
+                                         analytic=dataclasses.replace(r.analytic, drift=drift, verdict=v)))
+    log = load_log(write_log(cases, scenario=scenario, log_dir=tmp_path, decimate=7, claimed=False))
+    meta = log["h30"].runs["analytic"].meta
+    assert meta["max_drift_per_joint"] == [None, 6.0]
+    assert meta["max_drift_per_joint_full"] == np.fmax.reduce(np.abs(drift), axis=0).tolist()
+    assert meta["max_drift_per_joint_full"][1] == 7.0, "control: the full-run max sees the spike after the horizon"
+    rl = log["h30"].runs["analytic"]
+    assert np.array_equal(rl.max_abs, np.fmax.accumulate(np.abs(drift), axis=0)[rl.step])
+    assert log["h0"].runs["analytic"].meta["max_drift_per_joint"] == np.abs(drift[0]).tolist()

@@ -145,11 +145,36 @@ def case_kinematics(contexts) -> None:
 # --------------------------------------------------------------------------------------
 # messages of one run
 # --------------------------------------------------------------------------------------
+def _drift_maxima(items: list, time: np.ndarray, steps: np.ndarray):
+    """The maxima of |drift| over every simulated step of the runs of ``items`` (same time grid, nt states):
+
+    * the messages' running max at the logged ``steps`` (R x n x nq), NaN (a diverged step) skipped;
+    * that max over the whole run (R x nq), the last drift message's even if the last step were not logged;
+    * per run, the max over the steps up to its verdict's horizon (nq,), NaN once diverged; None when the
+      horizon is before the first state.
+
+    One pass: the max of each stretch of steps between consecutive ends (every logged step, every horizon, the
+    last step), NaN skipped and NaN kept (``reduceat``), then running maxima over the few stretches. A max is
+    exact, so this equals the running maxima over every step, bit for bit (tests/test_mcap_log.py).
+    """
+    A = np.stack([np.asarray(run.drift, float) for _, run, _, _, _ in items])  # R x nt x nq
+    np.abs(A, out=A)
+    nt = A.shape[1]
+    khs = [int(np.searchsorted(time, run.verdict.horizon + 1e-12, side="right")) for _, run, _, _, _ in items]
+    ends = np.unique(np.r_[steps, [k - 1 for k in khs if k > 0], nt - 1].astype(np.int64))  # inclusive ends
+    starts = np.r_[0, ends[:-1] + 1]
+    skip = np.fmax.accumulate(np.fmax.reduceat(A, starts, axis=1), axis=1)  # R x len(ends) x nq
+    keep = np.maximum.accumulate(np.maximum.reduceat(A, starts, axis=1), axis=1)
+    at = np.searchsorted(ends, steps)
+    max_h = [keep[i, np.searchsorted(ends, k - 1)] if k > 0 else None for i, k in enumerate(khs)]
+    return skip[:, at], skip[:, -1], max_h
+
+
 def run_messages(items: list) -> list:
     """Messages of many runs: ``items`` [(ctx, run, label, steps, tf)], all with the same steps, tf steps, time
     grid and number of joints. Returns per item ({kind: (log times ns, sequences, [bytes])}, the max of |drift|
-    over every step skipping NaN (nq,: the last drift message's), |drift| at every step (nt x nq: the metadata's
-    max drift up to the horizon, NaN once diverged, is its max over the steps before the horizon)).
+    over every step skipping NaN (nq,: the last drift message's), and the max of |drift| over the steps up to the
+    verdict's horizon, NaN once diverged (nq,; None when the horizon is before the first state)).
 
     joint_states and drift at every logged step, tf at those of the steps ``tf``
     (a subset of them) that `CaseContext` keeps; sequence = simulation step.
@@ -160,13 +185,8 @@ def run_messages(items: list) -> list:
     n = len(steps)
     time_all = np.asarray(run0.time, float)
     tns = np.rint(time_all[steps] * 1e9).astype(np.int64)
-    drift_full = np.abs(np.stack([np.asarray(run.drift, float) for _, run, _, _, _ in items]))  # R x nt x nq
     dr = np.stack([np.asarray(run.drift, float)[steps] for _, run, _, _, _ in items])
-    # the messages' running max over every step, NaN (diverged) skipped, at the logged steps: the max of each
-    # stretch of steps ending at a logged one (after the previous), accumulated over the stretches (max is exact)
-    rm = np.fmax.accumulate(np.fmax.reduceat(drift_full[:, :steps[-1] + 1], np.r_[0, steps[:-1] + 1], axis=1),
-                            axis=1)
-    runmax_last = np.fmax.reduce(drift_full, axis=1)  # R x nq: over every step, whichever are logged
+    rm, runmax_last, max_h = _drift_maxima(items, time_all, steps)
     # q, qdot, effort, time, drift of every run: R x n x (4 nq + 1)
     V = np.concatenate([np.stack([np.asarray(run.q, float)[steps] for _, run, _, _, _ in items]),
                         np.stack([np.asarray(run.qdot, float)[steps] for _, run, _, _, _ in items]),
@@ -238,5 +258,5 @@ def run_messages(items: list) -> list:
                        pt[ip[0]], ',"y":', pt[ip[1]], ',"z":', pt[ip[2]], '},"rotation":{"x":', pt[ir[0]], ',"y":',
                        pt[ir[1]], ',"z":', pt[ir[2]], ',"w":', pt[ir[3]], "}}"]
         msgs[L.TRANSFORMS] = (tf_ns, tf, render(pieces + ["]}"], m))
-        out.append((msgs, runmax_last[i], drift_full[i]))
+        out.append((msgs, runmax_last[i], max_h[i]))
     return out

@@ -176,7 +176,7 @@ def _write_log(results, *, scenario, log_dir, decimate, claimed, name, chunk_siz
             wrench_channel = None
             for label, (run, steps, d, tf) in plan.items():
                 nt = len(run.time)
-                msgs, runmax, absdrift = messages[id(ctx), label]
+                msgs, runmax, max_h = messages[id(ctx), label]
                 topics = {L.WRENCHES: L.topic(prefix, "analytic", L.WRENCHES)}  # the loads: one topic per case
                 for kind in (L.SCENE, L.WRENCHES) + L.PER_STEP + (L.TRANSFORMS,):
                     if kind == L.WRENCHES and wrench_channel is not None:
@@ -195,13 +195,12 @@ def _write_log(results, *, scenario, log_dir, decimate, claimed, name, chunk_siz
                     ev_ch.append(np.full(len(data), cid, np.int64))
                     ev_seq.append(seq)
                     ev_data.extend(data)
-                k_h = int(np.searchsorted(np.asarray(run.time), run.verdict.horizon + 1e-12, side="right"))
                 runs_meta[label] = {
                     "tau": list(run.tau), "ctrl": list(run.ctrl), "saturated": list(run.saturated),
                     "verdict": _verdict_json(run.verdict), "topics": topics, "nt": nt,
                     "steps_logged": len(steps), "decimate": d, "tf_steps_logged": len(msgs[L.TRANSFORMS][2]),
                     "frames": {b: L.frame_id(prefix, label, b) for b in ctx.body_names},
-                    "max_drift_per_joint": np.max(absdrift[:k_h], axis=0).tolist() if r.arm.nq and k_h else [],
+                    "max_drift_per_joint": max_h.tolist() if r.arm.nq and max_h is not None else [],
                     "max_drift_per_joint_full": runmax.tolist() if r.arm.nq else [],
                 }
             w.add_metadata(L.CASE_METADATA, _meta_strings(_case_meta(r, ctx, prefix, decimate, runs_meta,
