@@ -146,8 +146,10 @@ class DriftPlots:
     def _save(self, result, out, *, title: str) -> Path:
         ax = self._axes()
         draw_panel(ax, result_panel(result, title=title), legend="below", fontsize=6.5)
+        size_free_ticks(ax)
         fig = self.fig
-        if not fit_axes(ax, legend_below=True):  # decorations too large for a fixed place: a figure of its own
+        # ticks that do not depend on the axes' size: the decorations are measured once, the axes placed in one go
+        if not fit_axes(ax, legend_below=True, stable=True):  # decorations too large for a fixed place: a figure
             self.fig = self.ax = None
             legend = ax.get_legend()
             legend.set_in_layout(True)
@@ -156,6 +158,26 @@ class DriftPlots:
         out = Path(out)
         out.parent.mkdir(parents=True, exist_ok=True)
         return save_figure(fig, out, dpi=self.dpi, palette=64)  # a palette PNG is a fraction of the size
+
+
+DRIFT_TIME_BINS = 5  # at most this many intervals between the time ticks of a report's drift plot (0, 0.5, .. 2 s)
+DRIFT_LINEAR_BINS = 6  # ... between the ticks of a linear drift axis
+DRIFT_LOG_TICKS = 11  # at most this many decades labelled on a logarithmic drift axis (what 'auto' gave at 480x360)
+
+
+def size_free_ticks(ax) -> None:
+    """Tick locators of a drift panel that do not depend on the axes' size (matplotlib's 'auto' ones count the room
+    for labels), so that `fit_axes` can place the axes from one measurement (``stable=True``)."""
+    from matplotlib.ticker import LogLocator, MaxNLocator, NullLocator
+
+    steps = [1, 2, 2.5, 5, 10]
+    ax.xaxis.set_major_locator(MaxNLocator(nbins=DRIFT_TIME_BINS, steps=steps))
+    if ax.get_yscale() == "log":
+        ax.yaxis.set_major_locator(LogLocator(numticks=DRIFT_LOG_TICKS))
+        if not isinstance(ax.yaxis.get_minor_locator(), NullLocator):
+            ax.yaxis.set_minor_locator(LogLocator(subs="auto", numticks=DRIFT_LOG_TICKS))
+    else:
+        ax.yaxis.set_major_locator(MaxNLocator(nbins=DRIFT_LINEAR_BINS, steps=steps))
 
 
 # FreeType's hinting off for the report's plots: matplotlib 3.11 renders text glyph by glyph, and a hinted glyph
