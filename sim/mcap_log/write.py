@@ -146,7 +146,7 @@ def _write_log(results, *, scenario, log_dir, decimate, claimed, name, chunk_siz
         for p, media in _attachments(scenario_path, results):
             w.add_attachment(create_time=0, log_time=0, name=p.name, media_type=media, data=p.read_bytes())
 
-        ev_t, ev_ch, ev_seq, ev_data = [], [], [], []  # per topic of every run, concatenated then time-sorted
+        ev_t, ev_ch, ev_seq, ev_data = [], [], [], []  # every message: log time ns, channel, sequence, payload
         taken: set[str] = set()
         cases = []
         for r in results:
@@ -185,16 +185,17 @@ def _write_log(results, *, scenario, log_dir, decimate, claimed, name, chunk_siz
                     # no channel metadata: the topic names the case and run (and eqcheck.case "runs" maps them)
                     cid = w.register_channel(tp, "json", schema_ids[kind])
                     if kind == L.SCENE:
-                        tns, seq, data = np.zeros(1, np.int64), np.zeros(1, np.int64), [scene_bytes(ctx, label, scenes)]
+                        tns, seq, data = [0], [0], [scene_bytes(ctx, label, scenes)]
                     elif kind == L.WRENCHES:
                         wrench_channel = cid
-                        tns, seq, data = np.zeros(1, np.int64), np.zeros(1, np.int64), [ctx.wrenches]
+                        tns, seq, data = [0], [0], [ctx.wrenches]
                     else:
                         tns, seq, data = msgs[kind]
-                    ev_t.append(tns)
-                    ev_ch.append(np.full(len(data), cid, np.int64))
-                    ev_seq.append(seq)
-                    ev_data.extend(data)
+                        tns, seq = tns.tolist(), seq.tolist()
+                    ev_t += tns
+                    ev_ch += [cid] * len(data)
+                    ev_seq += seq
+                    ev_data += data
                 runs_meta[label] = {
                     "tau": list(run.tau), "ctrl": list(run.ctrl), "saturated": list(run.saturated),
                     "verdict": _verdict_json(run.verdict), "topics": topics, "nt": nt,
@@ -205,13 +206,10 @@ def _write_log(results, *, scenario, log_dir, decimate, claimed, name, chunk_siz
                 }
             w.add_metadata(L.CASE_METADATA, _meta_strings(_case_meta(r, ctx, prefix, decimate, runs_meta,
                                                                       run_meta, hashes)))
-        if ev_t:
-            t_all = np.concatenate(ev_t)
-            order = np.argsort(t_all, kind="stable")  # time order; ties keep run, then topic order
-            add = w.add_message  # mcap's public API, one call per message (log time = publish time)
-            for c, t, s, k in zip(np.concatenate(ev_ch)[order].tolist(), t_all[order].tolist(),
-                                  np.concatenate(ev_seq)[order].tolist(), order.tolist()):
-                add(c, t, ev_data[k], t, s)
+        add = w.add_message  # mcap's public API, one call per message (log time = publish time)
+        for k in np.argsort(np.array(ev_t, np.int64), kind="stable").tolist():  # time order; ties keep run, topic
+            t = ev_t[k]
+            add(ev_ch[k], t, ev_data[k], t, ev_seq[k])
         w.finish()
     return out.path
 
