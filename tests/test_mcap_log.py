@@ -701,3 +701,20 @@ def test_max_drift_up_to_the_horizon_only(results, scenario, tmp_path):
     rl = log["h30"].runs["analytic"]
     assert np.array_equal(rl.max_abs, np.fmax.accumulate(np.abs(drift), axis=0)[rl.step])
     assert log["h0"].runs["analytic"].meta["max_drift_per_joint"] == np.abs(drift[0]).tolist()
+
+
+def test_writing_a_log_imports_no_numpy_ma(tmp_path):
+    """The log's own code never calls what imports numpy.ma (np.unique's first call: ~8 ms of every logged run).
+    A fresh process checks and logs a scenario; the control: np.unique there does import it."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom pathlib import Path\nfrom eqcheck.models.scenario import load_scenario\n"
+            "from eqcheck.sim.check import check_scenario\nsc = load_scenario(Path(sys.argv[1]))\n"
+            "res = check_scenario(sc)\nbefore = 'numpy.ma' in sys.modules\n"
+            "from eqcheck.sim.mcap_log import write_log\nwrite_log(res, scenario=sc, log_dir=Path(sys.argv[2]))\n"
+            "after = 'numpy.ma' in sys.modules\nimport numpy as np\nnp.unique(np.arange(3))\n"
+            "print(before, after, 'numpy.ma' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-P", "-c", code, str(SCENARIO), str(tmp_path)], capture_output=True,
+                         text=True, check=True).stdout.split()
+    assert out == ["False", "False", "True"], out

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from eqcheck.analysis import drift_log as L
 from eqcheck.analysis.kinematics import forward_kinematics
+from eqcheck.analysis.sweep_summary import sorted_unique
 
 from .scene import quat_from_x, quat_xyzw
 from .steps import TF_STILL
@@ -161,7 +162,7 @@ def _drift_maxima(items: list, time: np.ndarray, steps: np.ndarray):
     np.abs(A, out=A)
     nt = A.shape[1]
     khs = [int(np.searchsorted(time, run.verdict.horizon + 1e-12, side="right")) for _, run, _, _, _ in items]
-    ends = np.unique(np.r_[steps, [k - 1 for k in khs if k > 0], nt - 1].astype(np.int64))  # inclusive ends
+    ends = sorted_unique(np.r_[steps, [k - 1 for k in khs if k > 0], nt - 1].astype(np.int64))  # inclusive ends
     starts = np.r_[0, ends[:-1] + 1]
     skip = np.fmax.accumulate(np.fmax.reduceat(A, starts, axis=1), axis=1)  # R x len(ends) x nq
     keep = np.maximum.accumulate(np.maximum.reduceat(A, starts, axis=1), axis=1)
