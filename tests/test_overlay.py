@@ -135,3 +135,23 @@ print(sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib'))
     out = subprocess.run([sys.executable, "-P", "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]" and (tmp_path / "c.png").is_file()
+
+
+def test_no_shadow_map_unless_a_light_casts_a_shadow():
+    """A model whose lights cast no shadow (the shipped arms have none; the headlight casts none) renders without
+    MuJoCo's shadow map; a light that casts one keeps the map (control), and the buffer fits the picture."""
+    import mujoco
+
+    from eqcheck.report.render import picture_settings
+
+    def model(lights: str):
+        return mujoco.MjModel.from_xml_string(f"<mujoco><worldbody>{lights}<geom size='0.1'/></worldbody></mujoco>")
+
+    for lights, size in (("", 0), ("<light castshadow='false'/>", 0), ("<light castshadow='true'/>", 4096),
+                         ("<light castshadow='false'/><light castshadow='true'/>", 4096)):
+        m = model(lights)
+        assert m.vis.quality.shadowsize == 4096  # MuJoCo's default
+        picture_settings(m, 1200, 800)
+        assert m.vis.quality.shadowsize == size, lights
+        assert (m.vis.global_.offwidth, m.vis.global_.offheight) == (1200, 800)
+        assert m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT)

@@ -428,6 +428,19 @@ def _gl_renderer_name() -> str:
         return ""
 
 
+def picture_settings(model, width: int, height: int) -> None:
+    """Set ``model`` (an MjModel, changed in place) up for pictures of ``width`` x ``height`` px: an offscreen
+    buffer that large, no contacts, and no shadow map when no light casts a shadow (the headlight casts none):
+    MuJoCo's default 4096 x 4096 map cost ~30 CPU-ms per renderer in a software GL, for nothing drawn."""
+    import mujoco
+
+    model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
+    model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    if not model.light_castshadow[:model.nlight].any():
+        model.vis.quality.shadowsize = 0
+
+
 def _load(path: str, width: int, height: int):
     import mujoco
 
@@ -435,9 +448,7 @@ def _load(path: str, width: int, height: int):
 
     arm = load_arm(path)
     model = compile_for(path, arm)
-    model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
-    model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
-    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    picture_settings(model, width, height)
     # room for the model's geoms and what the pictures add (arrows, rings of 26 capsules, spheres, the backdrop)
     rend = mujoco.Renderer(model, height, width, max_geom=4000 + 4 * int(model.ngeom))
     return model, rend, arm
