@@ -24,8 +24,6 @@ MOMENT_RGBA = (0.55, 0.1, 0.75, 1.0)
 COM_RGBA = (1.0, 0.8, 0.0, 1.0)
 
 DPI = 100  # pixels per inch of the overlays: a point is DPI / 72 px
-PICTURE_COLOURS = 96  # the palette of a picture: flat colours, a few kB
-PNG_LEVEL = 6  # zlib level (``optimize`` took 4x as long for ~10 % fewer bytes)
 BOX_ALPHA = 0.75  # the white box behind a label
 BOX_PAD = 0.15  # its margin around the text, in units of the font size (matplotlib's boxstyle "round,pad=0.15")
 FONT_FILES = {False: "DejaVuSans.ttf", True: "DejaVuSans-Bold.ttf"}  # matplotlib's own default font
@@ -126,12 +124,13 @@ class Canvas:
         self.draw.polygon([(xb, yb), (bx - uy * half, by + ux * half), (bx + uy * half, by - ux * half)],
                           fill=_rgb(color), outline=_rgb(color), width=max(1, int(round(width * DPI / 72.0))))
 
-    def save(self, path, *, colours: int = PICTURE_COLOURS) -> None:
-        """Write the picture as a palette PNG of ``colours`` colours (median cut, no dithering)."""
-        from PIL import Image
+    def save(self, path) -> None:
+        """Write the picture as a palette PNG (`eqcheck.report.palette`)."""
+        import numpy as np
 
-        self.image.quantize(colors=colours, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(
-            path, format="PNG", compress_level=PNG_LEVEL)
+        from .palette import png_bytes
+
+        Path(path).write_bytes(png_bytes(np.asarray(self.image)))
 
 
 def round_length(x: float) -> float:

@@ -157,7 +157,7 @@ class DriftPlots:
             fig.set_layout_engine("constrained")
         out = Path(out)
         out.parent.mkdir(parents=True, exist_ok=True)
-        return save_figure(fig, out, dpi=self.dpi, palette=64)  # a palette PNG is a fraction of the size
+        return save_figure(fig, out, dpi=self.dpi, palette=256)  # a palette PNG is a fraction of the size
 
 
 DRIFT_TIME_BINS = 5  # at most this many intervals between the time ticks of a report's drift plot (0, 0.5, .. 2 s)
@@ -209,30 +209,20 @@ def save_figure(fig, path, *, dpi: int, palette: int | None = None) -> Path:
     return write_atomic(path, data)
 
 
-# zlib level of the palette PNGs: level 6 writes a drift plot in 1.3 ms, ``optimize`` (level 9 and more) in 11 ms
-# for 11 % fewer bytes (10.3 vs 9.2 kB, the shipped report's plots, measured)
-PNG_LEVEL = 6
-
-
 def palette_png(fig, *, dpi: int, colors: int) -> bytes | None:
-    """``fig`` drawn at ``dpi`` and written as a PNG of ``colors`` colours (Pillow's median cut, no dithering),
-    straight from the canvas' pixels (the same pixels savefig would write; no PNG encoded and decoded on the
-    way); None without Pillow or when it fails (the caller writes the full-colour PNG)."""
-    import io
-
+    """``fig`` drawn at ``dpi`` and written as a PNG of at most ``colors`` colours (`eqcheck.report.palette`:
+    octree buckets coloured by their pixels' mean), straight from the canvas' pixels (the same pixels savefig
+    would write; no PNG encoded and decoded on the way); None without Pillow or when it fails (the caller writes
+    the full-colour PNG)."""
     try:
         import numpy as np
-        from PIL import Image
+
+        from .palette import png_bytes
 
         if fig.dpi != dpi:
             fig.set_dpi(dpi)
         fig.canvas.draw()
-        rgb = np.asarray(fig.canvas.buffer_rgba())[:, :, :3]
-        out = io.BytesIO()
-        Image.fromarray(np.ascontiguousarray(rgb)).quantize(
-            colors=colors, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(
-            out, format="PNG", compress_level=PNG_LEVEL)
-        return out.getvalue()
+        return png_bytes(np.asarray(fig.canvas.buffer_rgba())[:, :, :3], colors=colors)
     except Exception:  # no Pillow, or it failed: keep the full-colour PNG
         return None
 
