@@ -6,8 +6,9 @@
 
 Every figure is a ratio of two subprocesses timed back to back (an interleaved pair: the order
 alternates from pair to pair, so a machine that speeds up or slows down does not favour either
-side); the median of the pairs is printed, with the range. The load average is printed with the
-results: on a busy machine the ratios are what counts. Every timed command runs as a user's install
+side); the median of the pairs is printed, with the range and the median CPU seconds (user + sys) of
+each side. The load average is printed with the results: on a busy machine the ratios are what counts,
+and the CPU seconds move less than the wall times. Every timed command runs as a user's install
 runs it, with Python's bytecode cache: ``PYTHONDONTWRITEBYTECODE`` is removed from the children's
 environment (a wheel install compiles its modules to ``.pyc``; an editable one writes them on first
 import), and each command runs once untimed before its pairs, so that the caches exist (without
@@ -64,18 +65,23 @@ def user_env() -> dict[str, str]:
     return env
 
 
-def timed(cmd: list[str], cwd: Path) -> float:
+def timed(cmd: list[str], cwd: Path) -> tuple[float, float]:
+    """Wall time (s) and CPU time (user + sys of the command and its children, s) of one run of ``cmd``."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     p = subprocess.run(cmd, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=user_env())
     dt = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if p.returncode not in (0, 1):  # 1: some case failed (a verdict, not an error)
         raise SystemExit(f"{' '.join(cmd)}: exit status {p.returncode}\n{p.stderr[-2000:]}")
-    return dt
+    return dt, (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
 
 
-def pairs(a: list[str], b: list[str], n: int, cwd: Path, before=None) -> list[tuple[float, float]]:
-    """n interleaved pairs (t_a, t_b), after one untimed run of each command (it writes the bytecode caches);
-    ``before()`` runs untimed before every command (cleanup)."""
+def pairs(a: list[str], b: list[str], n: int, cwd: Path, before=None) -> list[tuple[float, float, float, float]]:
+    """n interleaved pairs (t_a, t_b, cpu_a, cpu_b): wall and CPU seconds, after one untimed run of each command
+    (it writes the bytecode caches); ``before()`` runs untimed before every command (cleanup)."""
     for cmd in (a, b):
         if before:
             before()
@@ -88,22 +94,26 @@ def pairs(a: list[str], b: list[str], n: int, cwd: Path, before=None) -> list[tu
             if before:
                 before()
             ts[id(cmd)] = timed(cmd, cwd)
-        out.append((ts[id(a)], ts[id(b)]))
+        out.append((ts[id(a)][0], ts[id(b)][0], ts[id(a)][1], ts[id(b)][1]))
     return out
 
 
 def summary(label: str, ps, how: str, unit: str) -> tuple[float, str]:
-    """Median ratio over pairs; how = 'a/b' (speed-up of b over a) or 'b/a-1' (overhead of b)."""
+    """Median ratio of the wall times over pairs; how = 'a/b' (speed-up of b over a) or 'b/a-1' (overhead of b).
+    The text also gives each pair's wall times and the median CPU seconds (user + sys) of each side: on a
+    shared machine the CPU times move less than the wall times."""
     if how == "a/b":
-        vals = sorted(ta / tb for ta, tb in ps)
+        vals = sorted(ta / tb for ta, tb, *_ in ps)
     elif how == "b/a":
-        vals = sorted(tb / ta for ta, tb in ps)
+        vals = sorted(tb / ta for ta, tb, *_ in ps)
     else:
-        vals = sorted(100 * (tb / ta - 1) for ta, tb in ps)
+        vals = sorted(100 * (tb / ta - 1) for ta, tb, *_ in ps)
     med = vals[len(vals) // 2]
     fmt = (lambda v: f"{v:+.1f} %") if unit == "%" else (lambda v: f"{v:.2f}x")
-    times = "; ".join(f"{ta:.2f} s / {tb:.2f} s" for ta, tb in ps)
-    return med, f"{label}: median {fmt(med)} (range {fmt(vals[0])} .. {fmt(vals[-1])}; pairs {times})"
+    times = "; ".join(f"{ta:.2f} s / {tb:.2f} s" for ta, tb, *_ in ps)
+    cpu_a, cpu_b = (sorted(p[k] for p in ps)[len(ps) // 2] for k in (2, 3))
+    return med, (f"{label}: median {fmt(med)} (range {fmt(vals[0])} .. {fmt(vals[-1])}; pairs {times}; "
+                 f"median CPU {cpu_a:.2f} / {cpu_b:.2f} CPU-s)")
 
 
 def verdict(name: str, value: float) -> str:
