@@ -46,10 +46,12 @@ def test_flat_colours_come_out_exact_and_no_pixel_moves_far():
 def test_mean_colours_are_no_worse_than_the_quantisers_palette():
     """Each bucket's mean colour minimises its squared error (the buckets kept): never worse than Pillow's own
     octree palette; negative control: the same buckets with their colours shuffled are far worse."""
-    for seed in range(3):
+    for seed, (method, colors, how) in enumerate((("octree", 256, Image.Quantize.FASTOCTREE),
+                                                   ("mediancut", 96, Image.Quantize.MEDIANCUT),
+                                                   ("octree", 64, Image.Quantize.FASTOCTREE))):
         rgb = _plot_like(seed)
-        ours = palette_image(rgb)
-        raw = Image.fromarray(rgb).quantize(colors=256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+        ours = palette_image(rgb, colors=colors, method=method)
+        raw = Image.fromarray(rgb).quantize(colors=colors, method=how, dither=Image.Dither.NONE)
         assert np.array_equal(np.asarray(ours), np.asarray(raw))  # the same buckets
         assert _sq_error(ours, rgb) <= _sq_error(raw, rgb)
         pal = np.frombuffer(bytes(ours.getpalette()), np.uint8).reshape(-1, 3)
@@ -65,3 +67,10 @@ def test_png_bytes_decode_to_the_palette_image():
     back = Image.open(io.BytesIO(data))
     assert back.mode == "P" and back.size == (320, 240)
     assert np.array_equal(np.asarray(back.convert("RGB")), np.asarray(palette_image(rgb).convert("RGB")))
+
+
+def test_an_unknown_method_is_refused():
+    import pytest
+
+    with pytest.raises(ValueError, match="method"):
+        palette_image(_plot_like(), method="kmeans")

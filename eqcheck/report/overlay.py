@@ -24,6 +24,7 @@ MOMENT_RGBA = (0.55, 0.1, 0.75, 1.0)
 COM_RGBA = (1.0, 0.8, 0.0, 1.0)
 
 DPI = 100  # pixels per inch of the overlays: a point is DPI / 72 px
+PICTURE_COLOURS = 96  # the palette of a picture: a few kB
 BOX_ALPHA = 0.75  # the white box behind a label
 BOX_PAD = 0.15  # its margin around the text, in units of the font size (matplotlib's boxstyle "round,pad=0.15")
 FONT_FILES = {False: "DejaVuSans.ttf", True: "DejaVuSans-Bold.ttf"}  # matplotlib's own default font
@@ -125,12 +126,13 @@ class Canvas:
                           fill=_rgb(color), outline=_rgb(color), width=max(1, int(round(width * DPI / 72.0))))
 
     def save(self, path) -> None:
-        """Write the picture as a palette PNG (`eqcheck.report.palette`)."""
+        """Write the picture as a palette PNG of `PICTURE_COLOURS` (`eqcheck.report.palette`, median cut: smooth
+        shading without bands)."""
         import numpy as np
 
         from .palette import png_bytes
 
-        Path(path).write_bytes(png_bytes(np.asarray(self.image)))
+        Path(path).write_bytes(png_bytes(np.asarray(self.image), colors=PICTURE_COLOURS, method="mediancut"))
 
 
 def round_length(x: float) -> float:
