@@ -132,8 +132,9 @@ class CaseResult:
     tau_floor: tuple[float, ...] = ()  # per joint, the round-off torque error of tau_eq vs MuJoCo (N m | N)
     q_simulated: tuple[float, ...] = ()  # q0 as simulated (revolute joints beyond a turn reduced modulo 2 pi)
 
-    def _residual_text(self, v) -> str:
-        """`sim.verdict.residual_text` of a run's verdict in SI, each joint in its own unit (N m | N), named."""
+    def residual_text(self, v) -> str:
+        """`sim.verdict.residual_text` of a run's verdict ``v`` in SI, each joint in its own unit (N m | N), named
+        (the --json's and the log's ``residual_text``)."""
         return residual_text(v.residual, v.residual_floor, units=["N" if j.kind == PRISMATIC else "N m"
                                                                   for j in self.arm.joints],
                              joint_names=self.arm.joint_names)
@@ -200,7 +201,7 @@ class CaseResult:
             "implied_torque_error": [_finite(x) for x in v.implied_error],
             "residual": [_finite(x) for x in v.residual],
             "residual_floor": list(v.residual_floor),
-            "residual_text": self._residual_text(v),
+            "residual_text": self.residual_text(v),
             "verdict": v.verdict,
             "passed": self.passed,
             "reasons": list(v.reasons),
@@ -219,7 +220,7 @@ class CaseResult:
                 "passed": c.passed,
                 "reasons": list(c.reasons),
                 "residual": [_finite(x) for x in c.residual],
-                "residual_text": self._residual_text(c),
+                "residual_text": self.residual_text(c),
             }
         return json_safe(d)
 

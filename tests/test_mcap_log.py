@@ -90,6 +90,32 @@ def test_round_trip_is_exact(results, log_path):
     assert {"scenario.toml", "arm_rr.toml", "arm_pr.toml"} <= set(log.attachments)
 
 
+def test_residual_sentence_names_the_joint_in_its_own_unit(log_path, results):
+    """The log's t = 0 residual sentence is the --json's: the joint named, N for a slider and N m for a hinge
+    (it used to say 'joint #0' and N m for every joint)."""
+    log = load_log(log_path)
+    named = set()
+    for r in results:
+        for label, run in _runs(r):
+            text = log[r.case.name].meta["runs"][label]["verdict"]["residual_text"]
+            assert text == r.residual_text(run.verdict)
+            if label == "analytic":
+                assert text == r.to_json()["residual_text"]
+            assert "joint #" not in text, text
+            for j in r.arm.joints:
+                if f"(joint {j.name})" in text:  # a residual above the floor names its joint
+                    unit = "N" if j.kind == "prismatic" else "N m"
+                    floor = run.verdict.residual_floor[r.arm.joint_names.index(j.name)]
+                    assert f"floor {floor:.1e} {unit} (joint {j.name})" in text, text
+                    named.add(j.kind)
+    assert named == {"revolute"}, "a sentence naming a hinge was checked"
+    # a slider's residual above its floor (the log writes what residual_text says: the equality above)
+    r = next(r for r in results if r.arm.joints[0].kind == "prismatic")
+    v = dataclasses.replace(r.analytic.verdict, residual=(2.5,) + tuple(r.analytic.verdict.residual[1:]))
+    slider = r.arm.joints[0].name
+    assert f"residual 2.5 N above the round-off floor {v.residual_floor[0]:.1e} N (joint {slider})" in r.residual_text(v)
+
+
 def test_notebook_accessors(log_path, results):
     log = load_log(log_path)
     c = log["reach"]

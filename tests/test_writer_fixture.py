@@ -1,6 +1,6 @@
 """The MCAP writer against its own past: the log of fixed inputs, as the reference writer wrote it.
 
-``fixtures_logs/writer_v2.json.gz`` holds
+``fixtures_logs/writer_v3.json.gz`` holds
 
 * ``input``: everything `sim.mcap_log.write_log` reads of the results of ``fixtures_logs/scenario.toml``
   (every field of every `CaseResult`, `Run`, `Verdict`, `Stability`, `Saturation` and `Load`: the
@@ -14,8 +14,7 @@ The writer is fed the stored input, not a fresh simulation, so the comparison ne
 numpy or the verdict code: it cannot be skipped, and it fails only when what the writer writes changes.
 Today's writer must write the same records in the same order, every message payload decoding to exactly
 the same JSON values (floats bit for bit, ``null`` where they were null) and the same bytes for the
-per-step topics but for the spelling of their floats (since issue 15 orjson's, ``0.00001``, where the
-fixture has Python's ``repr``, ``1e-05``: `orjson_spelling`); metadata values the same except the ones that name the moment or the machine
+per-step topics; metadata values the same except the ones that name the moment or the machine
 (``created_utc``, file paths, versions). What the writer computes itself from its input (the forward
 kinematics of the logged poses for ``tf`` and the scene) is part of what is compared.
 
@@ -24,7 +23,12 @@ the public ``Writer`` that replaced it was checked against it (commit f4dad19). 
 the public-``Writer`` code of main on the inputs of today's check (`regenerate`), after the verdict rework had
 changed the simulation's output that ``v1`` was pinned to (the old test then skipped); f4dad19's writer, fed
 the same input, writes every message of ``v2`` byte for byte and the same metadata but for the keys added
-since (tau_floor, q_simulated, linear_size, the verdict's new fields). Later writers are checked against ``v2``. Regenerate (``python tests/test_writer_fixture.py --regenerate``) only on a commit whose
+since (tau_floor, q_simulated, linear_size, the verdict's new fields). ``writer_v3`` (issue 15, 2026-12-16)
+was regenerated when the log's t = 0 residual sentence began naming its joint in that joint's unit (N for a
+slider; it said ``joint #0`` and N m): 2cd7fef's writer (per-step floats in orjson's spelling, ``0.00001``
+for ``repr``'s ``1e-05``) had been checked against ``v2`` with ``v2``'s floats re-spelled, every other byte of
+the per-step topics equal, and today's writer writes ``v2``'s content but for those 8 residual sentences
+(checked before regenerating). Later writers are checked against ``v3``. Regenerate (``python tests/test_writer_fixture.py --regenerate``) only on a commit whose
 writer passes this test, and only when the input itself must change (a new field of the results).
 """
 
@@ -34,7 +38,6 @@ import dataclasses
 import gzip
 import json
 import math
-import re
 import struct
 import sys
 from pathlib import Path
@@ -43,8 +46,8 @@ import numpy as np
 import pytest
 
 FIXTURES = Path(__file__).parent / "fixtures_logs"
-FIXTURE = FIXTURES / "writer_v2.json.gz"
-SAME_TEXT = {"joint_states", "drift", "tf"}  # per-step messages: byte for byte but for the floats' spelling
+FIXTURE = FIXTURES / "writer_v3.json.gz"
+SAME_TEXT = {"joint_states", "drift", "tf"}  # per-step messages: byte for byte
 VOLATILE = {"created_utc", "scenario_file", "model_file", "mujoco_version", "mcap_version", "eqcheck_version"}
 DECIMATES = ("auto", 7)
 
@@ -141,37 +144,8 @@ def decoded(path) -> dict:
             "channels": channels, "chunks": summary.statistics.chunk_count}
 
 
-# what changed on purpose since the fixture, as (key, the fixture's text -> today's): the residual sentence names
-# the round-off floor's unit (it was a bare number beside a residual in N m)
-REWORDED = {"residual_text": lambda t: re.sub(r"(round-off floor [0-9.e+-]+)(:| \()", r"\1 N m\2", t)}
-
-
-# a JSON string literal (left alone) or a number; the fixture's per-step messages spell floats as Python's repr
-_TOKEN = re.compile(r'"(?:[^"\\]|\\.)*"|-?[0-9]+(?:\.[0-9]+)?(?:[eE][+-]?[0-9]+)?')
-
-
-def orjson_spelling(text: str) -> str:
-    """``text`` (JSON) with every float re-spelled as orjson writes that double (``1e-05`` -> ``0.00001``,
-    ``1e+16`` -> ``1e16``): what changed on purpose in the per-step topics (issue 15: one orjson pass for all
-    their numbers instead of a ``repr`` per number). Strings and integers are left as they are, so every other
-    byte (keys, their order, separators, ints, null) is still compared."""
-    import orjson
-
-    def one(m):
-        tok = m.group(0)
-        if tok[0] == '"' or not any(c in tok for c in ".eE"):
-            return tok
-        return orjson.dumps(float(tok)).decode()
-
-    return _TOKEN.sub(one, text)
-
-
 def same_value(a, b, where: str = "") -> None:
-    """Exact equality of decoded JSON: floats bit for bit (-0.0 is not 0.0), ints not floats; a key of
-    `REWORDED` compares today's text ``a`` with the fixture's ``b`` reworded."""
-    key = where.rsplit(".", 1)[-1]
-    if key in REWORDED and isinstance(b, str):
-        b = REWORDED[key](b)
+    """Exact equality of decoded JSON: floats bit for bit (-0.0 is not 0.0), ints not floats."""
     if isinstance(a, float) or isinstance(b, float):
         assert type(a) is type(b) and struct.pack("<d", a) == struct.pack("<d", b), f"{where}: {a!r} != {b!r}"
     elif isinstance(a, dict):
@@ -242,14 +216,11 @@ def test_log_content_is_what_the_reference_writer_wrote(pinned, decimate, tmp_pa
     assert got["channels"] == want["channels"]
     assert got["attachments"] == want["attachments"]
     assert len(got["messages"]) == len(want["messages"])
-    respelled = 0
     for k, (g, w) in enumerate(zip(got["messages"], want["messages"])):
         assert g[:4] == w[:4], f"message {k}: topic, times, sequence {g[:4]} != {w[:4]}"
         same_value(json.loads(g[4]), json.loads(w[4]), f"message {k} ({w[0]})")
         if w[0].rsplit("/", 1)[1] in SAME_TEXT:
-            assert g[4] == orjson_spelling(w[4]), f"message {k} ({w[0]}): the text changed"
-            respelled += g[4] != w[4]
-    assert respelled > 0, "the fixture has floats whose spelling changed (1e-05 -> 0.00001): the comparison sees them"
+            assert g[4] == w[4], f"message {k} ({w[0]}): the text changed"
     assert [m[0] for m in got["metadata"]] == [m[0] for m in want["metadata"]]
     for (name, g), (_, w) in zip(got["metadata"], want["metadata"]):
         assert list(g) == list(w)
@@ -257,18 +228,6 @@ def test_log_content_is_what_the_reference_writer_wrote(pinned, decimate, tmp_pa
             if key not in VOLATILE:
                 same_value(json.loads(g[key]), json.loads(w[key]), f"metadata {name}.{key}")
     assert got["chunks"] >= 1
-
-
-def test_orjson_spelling_changes_spelling_only():
-    """The fixture's texts re-spelled: floats as orjson writes them, strings and ints untouched; a changed value
-    is still a changed text (the negative control of the per-step comparison)."""
-    text = '{"name":"c1e-05/x 2.5","t":1e-05,"big":1e+16,"z":-0.0,"n":-3,"e":12,"v":null,"w":[0.1,2.0]}'
-    got = orjson_spelling(text)
-    assert got == '{"name":"c1e-05/x 2.5","t":0.00001,"big":1e16,"z":-0.0,"n":-3,"e":12,"v":null,"w":[0.1,2.0]}'
-    same_value(json.loads(got), json.loads(text))
-    assert orjson_spelling(text.replace("1e-05", "1.0000000000000002e-05")) != got
-    with pytest.raises(AssertionError):
-        same_value(json.loads(orjson_spelling(text.replace("0.1", "0.10000000000000002"))), json.loads(text))
 
 
 def test_a_changed_input_changes_the_log(pinned, tmp_path):

@@ -42,13 +42,15 @@ def _sha256(path, cache: dict | None = None) -> str | None:
 # --------------------------------------------------------------------------------------
 # metadata
 # --------------------------------------------------------------------------------------
-def _verdict_json(v) -> dict:
+def _verdict_json(v, r) -> dict:
+    """A run's verdict ``v`` as the log's JSON; ``r``: its case's `sim.check.CaseResult` (the residual sentence names
+    its joints, each in its own unit)."""
     return {"verdict": v.verdict, "passed": v.passed, "max_drift": v.max_drift, "max_drift_full": v.max_drift_full,
             "final_drift": list(v.final_drift), "horizon": v.horizon, "method": v.method,
             "resolution": list(v.resolution), "resolution_worst": v.resolution_worst,
             "resolution_worst_exact": v.resolution_exact, "implied_error": list(v.implied_error),
             "reasons": list(v.reasons), "advice": list(v.advice), "warnings": list(v.warnings),
-            "residual": list(v.residual), "residual_floor": list(v.residual_floor), "residual_text": v.residual_text}
+            "residual": list(v.residual), "residual_floor": list(v.residual_floor), "residual_text": r.residual_text(v)}
 
 
 def _meta_strings(d: dict) -> dict[str, str]:
@@ -198,7 +200,7 @@ def _write_log(results, *, scenario, log_dir, decimate, claimed, name, chunk_siz
                     ev_data += data
                 runs_meta[label] = {
                     "tau": list(run.tau), "ctrl": list(run.ctrl), "saturated": list(run.saturated),
-                    "verdict": _verdict_json(run.verdict), "topics": topics, "nt": nt,
+                    "verdict": _verdict_json(run.verdict, r), "topics": topics, "nt": nt,
                     "steps_logged": len(steps), "decimate": d, "tf_steps_logged": len(msgs[L.TRANSFORMS][2]),
                     "frames": {b: L.frame_id(prefix, label, b) for b in ctx.body_names},
                     "max_drift_per_joint": max_h.tolist() if r.arm.nq and max_h is not None else [],
@@ -275,12 +277,12 @@ def _case_meta(r, ctx: CaseContext, prefix: str, decimate, runs_meta: dict, run_
         "stability": {"kind": st.kind, "growth_rate": st.growth_rate, "K": "K_simulated",
                       "eigenvalues": [[complex(e).real, complex(e).imag] for e in st.eigenvalues]},
         "passed": r.passed if r.analytic is not None else None,
-        "verdict": _verdict_json(v) if v is not None else None,
+        "verdict": _verdict_json(v, r) if v is not None else None,
         "resolution": list(v.resolution) if v is not None else None,
         "horizon": v.horizon if v is not None else None,
         "claimed": (None if r.claimed is None else {
             "tau": list(r.claimed.tau), "error": [a - b for a, b in zip(r.claimed.tau, r.tau_eq)],
-            "verdict": _verdict_json(r.claimed.verdict)}),
+            "verdict": _verdict_json(r.claimed.verdict, r)}),
         "loads": ctx.load_json(),
         "xfrc_applied": {str(b): row.tolist() for b, row in ctx.xfrc_total.items()},
         "notes": list(r.notes),
