@@ -155,3 +155,17 @@ def test_no_shadow_map_unless_a_light_casts_a_shadow():
         assert m.vis.quality.shadowsize == size, lights
         assert (m.vis.global_.offwidth, m.vis.global_.offheight) == (1200, 800)
         assert m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+
+
+def test_a_text_of_two_lines_is_drawn_on_two_lines_where_matplotlib_puts_them():
+    """A label with a newline (a case name or load label from a file can hold one): both lines drawn, one under
+    the other, in a box of matplotlib's size (within 1.5 px); control: the one-line text is about half as tall."""
+    canvas = Canvas(np.full((H, W, 3), 255, np.uint8))
+    two = canvas.text(200, 150, "F1\nsecond line", size=8, ha="center", va="center")
+    theirs = _matplotlib_box("F1\nsecond line", 200, 150, size=8, ha="center", va="center")
+    assert np.allclose(two, theirs, atol=1.5), (two, theirs)
+    one = canvas.text(200, 300, "F1", size=8, ha="center", va="center")
+    assert 1.7 < (two[3] - two[1]) / (one[3] - one[1]) < 2.6
+    ink = np.asarray(canvas.image)[int(two[1]) - 1:int(two[3]) + 2].min(axis=(1, 2)) < 128
+    rows = np.flatnonzero(ink)
+    assert rows.size and np.any(np.diff(rows) > 1)  # two bands of ink with white between them

@@ -26,6 +26,7 @@ COM_RGBA = (1.0, 0.8, 0.0, 1.0)
 DPI = 100  # pixels per inch of the overlays: a point is DPI / 72 px
 PICTURE_COLOURS = 96  # the palette of a picture: a few kB
 BOX_ALPHA = 0.75  # the white box behind a label
+LINE_GAP = 410 / 2048  # between the lines of a text, in ems: DejaVu Sans' line gap (OS/2), as matplotlib
 BOX_PAD = 0.15  # its margin around the text, in units of the font size (matplotlib's boxstyle "round,pad=0.15")
 FONT_FILES = {False: "DejaVuSans.ttf", True: "DejaVuSans-Bold.ttf"}  # matplotlib's own default font
 
@@ -88,19 +89,31 @@ class Canvas:
     def text(self, x: float, y: float, s: str, *, size: float, color="black", bold: bool = False, ha: str = "left",
              va: str = "baseline", box: bool = False) -> tuple:
         """Draw ``s`` with its ``ha`` (left | center | right) and ``va`` (top | center | bottom | baseline) at
-        (x, y), as matplotlib aligns a text: by its advance width and the font's ascent and descent. ``box``: on a
-        rounded white box (`BOX_ALPHA`, `BOX_PAD`). ``size`` in points. Returns the text's box (x0, y0, x1, y1)."""
+        (x, y), as matplotlib aligns a text: by its advance width and the font's ascent and descent; the lines of a
+        text with newlines `LINE_GAP` apart, each aligned by ``ha`` (baseline: the last line's).
+        ``box``: on a rounded white box (`BOX_ALPHA`, `BOX_PAD`). ``size`` in points. Returns the text's box
+        (x0, y0, x1, y1)."""
         font = _font(size, bold)
-        ascent, descent = _height(font, s)
-        width = font.getlength(s)
-        x0 = x - {"left": 0.0, "center": width / 2, "right": width}[ha]
-        top = y - {"top": 0.0, "center": (ascent + descent) / 2, "bottom": ascent + descent, "baseline": ascent}[va]
+        lines = s.split("\n")
+        gap = LINE_GAP * font.size if len(lines) > 1 else 0.0  # matplotlib: the font's line gap, multi-line only
+        metrics = [_height(font, t) for t in lines]  # (ascent, descent) per line
+        height = sum(a + d + gap for a, d in metrics)
+        widths = [font.getlength(t) for t in lines]
+        width = max(widths)
+        shift = {"left": 0.0, "center": 0.5, "right": 1.0}[ha]
+        x0 = x - shift * width
+        last = metrics[-1][1] + gap / 2  # below the last line's baseline
+        top = y - {"top": 0.0, "center": height / 2, "bottom": height, "baseline": height - last}[va]
         if box:
             pad = BOX_PAD * size * DPI / 72.0
-            self.draw.rounded_rectangle((x0 - pad, top - pad, x0 + width + pad, top + ascent + descent + pad),
+            self.draw.rounded_rectangle((x0 - pad, top - pad, x0 + width + pad, top + height + pad),
                                         radius=pad, fill=(255, 255, 255, int(round(255 * BOX_ALPHA))))
-        self.draw.text((x0, top + ascent), s, font=font, fill=_rgb(color), anchor="ls")
-        return x0, top, x0 + width, top + ascent + descent
+        y_line = top
+        for t, w, (a, d) in zip(lines, widths, metrics):
+            self.draw.text((x0 + shift * (width - w), y_line + gap / 2 + a), t, font=font, fill=_rgb(color),
+                           anchor="ls")
+            y_line += a + d + gap
+        return x0, top, x0 + width, top + height
 
     def line(self, a, b, *, color="black", width: float = 1.0) -> None:
         """A straight line from ``a`` to ``b`` (pixels), ``width`` in points, butt ends."""
