@@ -693,9 +693,13 @@ def map_figure(result, *, angle_unit: str = "deg", length_unit: str = "m", title
 
 
 def plot_map(result, path, *, angle_unit: str = "deg", length_unit: str = "m", title: str = "") -> Path:
-    """Write `map_figure` to ``path`` (PNG). Returns the path."""
-    return save_figure(map_figure(result, angle_unit=angle_unit, length_unit=length_unit, title=title), path,
-                       dpi=MAP_DPI)
+    """Write `map_figure` to ``path`` (PNG), its text unhinted as the report's plots' (`TEXT_HINTING`: ~15 % of
+    the map's drawing, on the sweep's critical path). Returns the path."""
+    import matplotlib
+
+    with matplotlib.rc_context({"text.hinting": TEXT_HINTING}):  # measured and drawn alike
+        return save_figure(map_figure(result, angle_unit=angle_unit, length_unit=length_unit, title=title), path,
+                           dpi=MAP_DPI)
 
 
 # -- one case of a report ---------------------------------------------------------------
