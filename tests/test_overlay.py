@@ -169,3 +169,19 @@ def test_a_text_of_two_lines_is_drawn_on_two_lines_where_matplotlib_puts_them():
     ink = np.asarray(canvas.image)[int(two[1]) - 1:int(two[3]) + 2].min(axis=(1, 2)) < 128
     rows = np.flatnonzero(ink)
     assert rows.size and np.any(np.diff(rows) > 1)  # two bands of ink with white between them
+
+
+@pytest.mark.parametrize("label, lines", [("odd\r\nname", 2), ("a\rb", 2), ("x\x1cy", 1), ("p\x85q", 1),
+                                          ("tab\there", 1), ("plain", 1)])
+def test_control_characters_in_a_label_are_drawn_not_refused(label, lines):
+    """A case name from a file may hold CR LF, CR or other control characters, which Pillow's layout refuses
+    ('raqm_layout() failed'): CR LF and CR break the line, the others show as U+FFFD, and the text is drawn
+    (control: a plain label is unchanged)."""
+    from eqcheck.report.format import printable
+
+    shown = printable(label)
+    assert shown.count("\n") == lines - 1 and not any(ord(c) < 32 and c != "\n" for c in shown)
+    assert (shown == label) == (label == "plain")
+    canvas = Canvas(np.full((H, W, 3), 255, np.uint8))
+    box = canvas.text(200, 150, label, size=8, ha="center", va="center")
+    assert box[3] > box[1] and np.asarray(canvas.image).min() < 128  # drawn: ink on the picture

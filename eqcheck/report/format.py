@@ -163,6 +163,14 @@ def reasons_in_units(run, reasons, *, length: float, length_unit: str) -> list[s
     return [local.get(x, x) for x in reasons]
 
 
+def printable(s: str) -> str:
+    """``s`` as a picture or plot draws it: CR LF and CR as a line break, every other control character (C0, DEL,
+    C1: Pillow's text layout refuses them, matplotlib's font has no glyph for them) as U+FFFD. A case name or a load
+    label read from a file can hold them."""
+    s = s.replace("\r\n", "\n").replace("\r", "\n")
+    return "".join(c if c == "\n" or not (ord(c) < 32 or 127 <= ord(c) < 160) else "\ufffd" for c in s)
+
+
 def drift_unit(kinds) -> str:
     """The SI unit of a largest drift over joints of these kinds: 'rad', 'm', or 'rad | m' for a mixed arm."""
     units = {"m" if k == PRISMATIC else "rad" for k in kinds}

@@ -15,6 +15,8 @@ import math
 import os
 from pathlib import Path
 
+from eqcheck.report.format import printable
+
 __all__ = ["COM_RGBA", "FORCE_RGBA", "MOMENT_RGBA", "WEIGHT_RGBA", "Canvas", "compose_picture", "font_file",
            "round_length"]
 
@@ -94,7 +96,7 @@ class Canvas:
         ``box``: on a rounded white box (`BOX_ALPHA`, `BOX_PAD`). ``size`` in points. Returns the text's box
         (x0, y0, x1, y1)."""
         font = _font(size, bold)
-        lines = s.split("\n")
+        lines = printable(s).split("\n")
         gap = LINE_GAP * font.size if len(lines) > 1 else 0.0  # matplotlib: the font's line gap, multi-line only
         metrics = [_height(font, t) for t in lines]  # (ascent, descent) per line
         height = sum(a + d + gap for a, d in metrics)

@@ -20,7 +20,7 @@ import numpy as np
 from eqcheck.models.arm import PRISMATIC
 
 from . import words
-from .format import DRIFT_FLOOR_SHARE, fg
+from .format import DRIFT_FLOOR_SHARE, fg, printable
 
 if TYPE_CHECKING:
     from eqcheck.analysis.drift_log import Log
@@ -387,7 +387,7 @@ def draw_panel(ax, panel: Panel, *, legend: str = "right", fontsize: float = 8) 
                    label=f"judged horizon {hz:.4g} s" + (" (the whole run)" if whole else ""))
         if not whole:
             ax.axvspan(hz, t_end, color="0.85", alpha=0.6, lw=0, label="not judged (round-off amplified)")
-    ax.set_title(panel.title, fontsize=fontsize + 2.5, loc="left", y=1.0)  # above the axes: no top decorations
+    ax.set_title(printable(panel.title), fontsize=fontsize + 2.5, loc="left", y=1.0)  # above the axes
     ax.set_xlabel("simulated time t [s]", fontsize=fontsize + 1)
     ax.set_ylabel(f"|q(t) \u2212 q0| [{unit}]", fontsize=fontsize + 1)
     ax.tick_params(labelsize=fontsize)
