@@ -224,6 +224,12 @@ def test_3_a_joint_whose_own_torque_the_horizon_cannot_resolve_makes_the_case_un
     assert reasons_in_units(run, list(v.reasons), length=1.0, length_unit="m") == [
         u.text(unit="N*m") if x == u.text() else x for x in v.reasons]
     assert judged(20 * res[1]).unresolved is None, "a pass has nothing unresolved"
+    # the terminal table's reason too (eqcheck run), not only the report's
+    from eqcheck.report.tables import reason_text
+
+    sc = SimpleNamespace(length=0.001, length_unit="mm")
+    assert reason_text(sc, None, run, u.text(), it.case.tolerance) == mm
+    assert reason_text(sc, None, run, "other", it.case.tolerance) == "other"
 
 
 def test_3_text_shows_undecided_and_exit_status_is_1(tmp_path):

@@ -114,9 +114,10 @@ def tolerance_text(sc: Scenario, arm, tolerance: float) -> str:
 
 
 def reason_text(sc: Scenario, arm, run, reason: str, tolerance: float) -> str:
-    """A verdict reason with its figures in the scenario's units (saturation, drift beyond the tolerance);
-    other reasons carry no joint figure and are shown as they are."""
-    if reason in run.saturated:
+    """A verdict reason with its figures in the scenario's units (saturation, a joint the horizon cannot resolve,
+    drift beyond the tolerance); other reasons carry no joint figure and are shown as they are."""
+    unresolved = getattr(run.verdict, "unresolved", None)
+    if reason in run.saturated or (unresolved is not None and reason == unresolved.text()):
         return reasons_in_units(run, [reason], length=sc.length, length_unit=sc.length_unit)[0]
     if reason.startswith("drift ") and " exceeds tolerance " in reason:
         return f"drift {drift_text(sc, arm, run)} exceeds the tolerance {tolerance_text(sc, arm, tolerance)}"
