@@ -60,8 +60,10 @@ _timer_users = [0, None]  # how many `timers_off` are active, and the callback t
 
 @contextlib.contextmanager
 def timers_off():
-    """MuJoCo's per-stage profiling timers off inside the block (``mjcb_time`` cleared, then restored);
-    nothing else changes. A no-op where the library's callback cannot be found."""
+    """MuJoCo's per-stage profiling timers off inside the block (``mjcb_time`` cleared, then restored); the
+    physics does not change. ``mjcb_time`` is global to the process: while a block is active, MuJoCo work in
+    other threads is not timed either. A callback someone installs during the block is kept (the one cleared
+    is put back only if the pointer is still clear). A no-op where the library's callback cannot be found."""
     if _TIMER is None:
         yield
         return
@@ -75,7 +77,7 @@ def timers_off():
     finally:
         with _timer_lock:
             _timer_users[0] -= 1
-            if _timer_users[0] == 0:
+            if _timer_users[0] == 0 and _TIMER.value is None:
                 _TIMER.value = _timer_users[1]
 
 

@@ -153,3 +153,21 @@ def test_profiling_timers_off_change_no_bit_and_are_restored():
     assert np.array_equal(untimed, timed)
     assert np.array_equal(R.simulate_batch([m] * 2, q0, ctrl, xfrc, 200)[0], timed), "the rollout (timers off) too"
     assert R._TIMER.value == before
+
+
+def test_a_timer_callback_installed_during_the_block_is_kept():
+    """Someone installs a clock while a check steps (mjcb_time is global): leaving the block keeps theirs instead of
+    putting the cleared one back; the control: left alone, the cleared callback is restored."""
+    import ctypes
+
+    before = R._TIMER.value
+    theirs = ctypes.cast(ctypes.CDLL(None).drand48, ctypes.c_void_p).value  # any C function () -> double
+    try:
+        with R.timers_off():
+            R._TIMER.value = theirs
+        assert R._TIMER.value == theirs
+    finally:
+        R._TIMER.value = before
+    with R.timers_off():
+        pass
+    assert R._TIMER.value == before
