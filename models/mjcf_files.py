@@ -1,7 +1,7 @@
 """The XML files of an MJCF model: the file itself and those it ``<include>``s, parsed.
 
-MuJoCo resolves an ``<include file>`` against the directory of the main model file (not of
-the including file), and refuses cycles itself; readers here that look at the text of the
+MuJoCo resolves an ``<include file>`` against the directory of the main model file first and
+then against that of the including file, and refuses cycles itself; readers here that look at the text of the
 model (an attribute MuJoCo does not report, such as where a NaN is or whether ``<option
 timestep>`` was written) must look at every included file too. `model_trees` yields them in
 the order they are met, each once, at most `MAX_FILES`.
@@ -34,4 +34,8 @@ def model_trees(path: str | Path) -> Iterator[tuple[Path, ET.Element]]:
         except (ET.ParseError, OSError):
             continue
         yield file, root
-        todo.extend(main.parent / el.get("file") for el in root.iter("include") if el.get("file"))
+        for el in root.iter("include"):
+            name = el.get("file")
+            if name:
+                first = main.parent / name
+                todo.append(first if first.exists() or not (file.parent / name).exists() else file.parent / name)

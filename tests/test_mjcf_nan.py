@@ -51,6 +51,22 @@ def test_nan_in_an_included_file_names_that_file(tmp_path):
     assert e.value.file == str(tmp_path / "part.xml") and e.value.field == "geom.size", str(e.value)
 
 
+def test_nan_in_a_file_included_from_a_subfolder_is_found_where_mujoco_finds_it(tmp_path):
+    """MuJoCo resolves an include against the main file's folder, then against the including file's: a file
+    that only sub/ holds is sub/'s (named); one in both folders is the main folder's (the control: the NaN in
+    sub/'s copy is then not MuJoCo's, the model loads)."""
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    (sub / "a.xml").write_text('<mujoco><include file="b.xml"/></mujoco>')
+    (sub / "b.xml").write_text('<mujoco><geom type="sphere" size="0.1 nan"/></mujoco>')
+    p = write(tmp_path, include='<include file="sub/a.xml"/>')
+    with pytest.raises(InputError) as e:
+        load_arm(p)
+    assert e.value.file == str(sub / "b.xml") and e.value.field == "geom.size", str(e.value)
+    (tmp_path / "b.xml").write_text('<mujoco><geom type="sphere" size="0.1"/></mujoco>')
+    assert load_arm(p).nq == 1
+
+
 def test_finite_model_loads_without_a_note(tmp_path, capfd):
     """The negative control: the same file with finite numbers (and a body named "nan") loads, no warning."""
     for fields in (FINE, dict(body="nan")):
