@@ -128,11 +128,14 @@ def _warm_up() -> None:
     """Draw a throwaway axes with a text while the parent sweeps: matplotlib finds and loads its font (and builds
     its text and tick machinery) at the first text drawn, ~0.2 s that would otherwise come after the sweep, on
     the command's critical path (the map itself then takes ~0.35 instead of ~0.52 s)."""
-    from eqcheck.report.plots import new_figure
+    import matplotlib
 
-    fig = new_figure(120, 90, layout=None)
-    fig.add_axes((0.3, 0.3, 0.6, 0.6)).set_title("warm-up", fontsize=9)
-    fig.canvas.draw()
+    from eqcheck.report.plots import TEXT_HINTING, new_figure
+
+    with matplotlib.rc_context({"text.hinting": TEXT_HINTING}):  # as `plot_map` draws
+        fig = new_figure(120, 90, layout=None)
+        fig.add_axes((0.3, 0.3, 0.6, 0.6)).set_title("warm-up", fontsize=9)
+        fig.canvas.draw()
 
 
 def _child() -> int:
