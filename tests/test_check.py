@@ -202,6 +202,21 @@ def test_rollout_equals_plain_step_loop(arms):
             np.testing.assert_array_equal(run_a.qdot, run_b.qdot)
 
 
+PRISMATIC_CASE = """
+model = "pr.toml"
+[units]
+length = "mm"
+angle = "deg"
+[[case]]
+name = "pr"
+q = [120, 45]
+[[case.load]]
+body = "arm"
+point = [400, 0, 0]
+force = [0.8, -0.5, 0]
+"""
+
+
 def test_the_check_model_of_a_cad_arm_drops_its_visuals_and_nothing_else(arms, monkeypatch):
     """A CAD arm's check model has no geoms and no sites (`build_spec(visuals=False)`: placing them was ~7 % of
     a step), and simulates bit for bit as the same check model built with them (RR and PR arms, off-centre
@@ -210,20 +225,7 @@ def test_the_check_model_of_a_cad_arm_drops_its_visuals_and_nothing_else(arms, m
     from eqcheck.models.mjcf import build_spec
     from eqcheck.sim.rollout import simulate_steps
 
-    pr = textwrap.dedent("""
-        model = "pr.toml"
-        [units]
-        length = "mm"
-        angle = "deg"
-        [[case]]
-        name = "pr"
-        q = [120, 45]
-        [[case.load]]
-        body = "arm"
-        point = [400, 0, 0]
-        force = [0.8, -0.5, 0]
-        """)
-    for body in (BASIC, pr):
+    for body in (BASIC, PRISMATIC_CASE):
         sc = load_scenario(scenario(arms, body))
         case = sc.cases[0]
         arm = sc.arm(case)
@@ -246,20 +248,7 @@ def test_the_check_model_of_a_cad_arm_drops_its_visuals_and_nothing_else(arms, m
 
 
 def test_prismatic_case_holds_and_wrong_force_fails(arms):
-    text = """
-    model = "pr.toml"
-    [units]
-    length = "mm"
-    angle = "deg"
-    [[case]]
-    name = "pr"
-    q = [120, 45]
-    [[case.load]]
-    body = "arm"
-    point = [400, 0, 0]
-    force = [0.8, -0.5, 0]
-    """
-    sc, items = prepared(scenario(arms, text))
+    sc, items = prepared(scenario(arms, PRISMATIC_CASE))
     r = run_prepared(items)[0]
     assert r.passed
     # the prismatic joint carries the horizontal force: tau_1 = -f_x

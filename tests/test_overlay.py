@@ -165,7 +165,8 @@ def test_a_text_of_two_lines_is_drawn_on_two_lines_where_matplotlib_puts_them():
     theirs = _matplotlib_box("F1\nsecond line", 200, 150, size=8, ha="center", va="center")
     assert np.allclose(two, theirs, atol=1.5), (two, theirs)
     one = canvas.text(200, 300, "F1", size=8, ha="center", va="center")
-    assert 1.7 < (two[3] - two[1]) / (one[3] - one[1]) < 2.6
+    taller = (two[3] - two[1]) / (one[3] - one[1])
+    assert taller > 1.7 and taller < 2.6, taller
     ink = np.asarray(canvas.image)[int(two[1]) - 1:int(two[3]) + 2].min(axis=(1, 2)) < 128
     rows = np.flatnonzero(ink)
     assert rows.size and np.any(np.diff(rows) > 1)  # two bands of ink with white between them
