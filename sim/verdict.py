@@ -59,7 +59,8 @@ class Unresolved(NamedTuple):
 
     def text(self, *, factor: float = 1.0, unit: str | None = None) -> str:
         """The reason, the figures divided by ``factor`` and given in ``unit`` (default: SI, as stored)."""
-        u = f" {self.unit if unit is None else unit}" if (self.unit if unit is None else unit) else ""
+        shown = self.unit if unit is None else unit
+        u = f" {shown}" if shown else ""
         return (f"the judged horizon ({self.seconds:.3g} s) resolves on {self.joint} only torque errors above "
                 f"{self.resolution / factor:.3g}{u}, more than {USEFUL_SHARE:g} x its torque scale "
                 f"{self.scale / factor:.3g}{u}")
